@@ -1,0 +1,180 @@
+"""Catenary (line) description and the plant scenario, as frozen, validated dataclasses.
+
+A line file (``config/lines/NAME.yaml``) describes one span of a simple chain catenary that repeats
+along the line; the scenario says how many spans to build, how fast the pantograph runs and how
+the model is discretised. Every value is checked on construction and a bad one raises a one-line
+:class:`~panto_msgs_py.errors.PantoInputError` naming it and its allowed range.
+"""
+import dataclasses
+import math
+
+from panto_msgs_py.config import load_yaml_mapping, reject_unknown_keys, resolve_named_file
+from panto_msgs_py.errors import PantoInputError, require_range
+
+
+@dataclasses.dataclass(frozen=True)
+class WireParameters:
+    tension_N: float
+    mass_per_m_kg: float
+    EI_Nm2: float
+    presag_per_mille: float = 0.0     # contact wire only: mid-span pre-sag in 1/1000 of the span
+
+
+@dataclasses.dataclass(frozen=True)
+class LineParameters:
+    """One repeating span of a simple chain catenary (SI units)."""
+
+    name: str
+    span_m: float
+    encumbrance_m: float
+    contact_wire: WireParameters
+    messenger_wire: WireParameters
+    dropper_positions_m: tuple
+    dropper_stiffness_N_per_m: float
+    dropper_contact_clamp_mass_kg: float
+    dropper_messenger_clamp_mass_kg: float
+    steady_arm_stiffness_N_per_m: float
+    steady_arm_mass_kg: float
+    messenger_support_stiffness_N_per_m: float
+    damping_ratio: float
+    damping_f1_Hz: float
+    damping_f2_Hz: float
+    contact_stiffness_N_per_m: float
+    stagger_m: float = 0.0
+    description: str = ''
+
+    def __post_init__(self):
+        where = f'line {self.name}'
+        span = require_range(f'{where}: span_m', self.span_m, 1.0, 500.0, unit='m')
+        require_range(f'{where}: encumbrance_m', self.encumbrance_m, 0.0, 10.0, low_open=True, unit='m')
+        for wire_name in ('contact_wire', 'messenger_wire'):
+            wire = getattr(self, wire_name)
+            require_range(f'{where}: {wire_name}.tension_N', wire.tension_N, 0.0, 1e6, low_open=True, unit='N')
+            require_range(f'{where}: {wire_name}.mass_per_m_kg', wire.mass_per_m_kg, 0.0, 100.0, low_open=True, unit='kg/m')
+            require_range(f'{where}: {wire_name}.EI_Nm2', wire.EI_Nm2, 0.0, 1e5, unit='N m^2')
+        require_range(f'{where}: contact_wire.presag_per_mille', self.contact_wire.presag_per_mille, 0.0, 20.0)
+        positions = tuple(float(p) for p in self.dropper_positions_m)
+        if not positions:
+            raise PantoInputError(f'{where}: droppers.positions_m must list at least one dropper')
+        for index, position in enumerate(positions):
+            require_range(f'{where}: droppers.positions_m[{index}]', position, 0.0, span, low_open=True, high_open=True, unit='m')
+        if any(b <= a for a, b in zip(positions, positions[1:])):
+            raise PantoInputError(f'{where}: droppers.positions_m must be strictly increasing, got {list(positions)}')
+        object.__setattr__(self, 'dropper_positions_m', positions)
+        require_range(f'{where}: droppers.stiffness_N_per_m', self.dropper_stiffness_N_per_m, 0.0, 1e9, low_open=True, unit='N/m')
+        require_range(f'{where}: droppers.contact_clamp_mass_kg', self.dropper_contact_clamp_mass_kg, 0.0, 100.0, unit='kg')
+        require_range(f'{where}: droppers.messenger_clamp_mass_kg', self.dropper_messenger_clamp_mass_kg, 0.0, 100.0, unit='kg')
+        require_range(f'{where}: steady_arm.stiffness_N_per_m', self.steady_arm_stiffness_N_per_m, 0.0, 1e9, unit='N/m')
+        require_range(f'{where}: steady_arm.mass_kg', self.steady_arm_mass_kg, 0.0, 100.0, unit='kg')
+        require_range(f'{where}: messenger_support.stiffness_N_per_m', self.messenger_support_stiffness_N_per_m, 0.0, 1e12,
+                      low_open=True, unit='N/m')
+        require_range(f'{where}: damping.ratio', self.damping_ratio, 0.0, 0.5)
+        f1 = require_range(f'{where}: damping.f1_Hz', self.damping_f1_Hz, 0.0, 1e3, low_open=True, unit='Hz')
+        require_range(f'{where}: damping.f2_Hz', self.damping_f2_Hz, f1, 1e4, low_open=True, unit='Hz')
+        require_range(f'{where}: contact_stiffness_N_per_m', self.contact_stiffness_N_per_m, 0.0, 1e9, low_open=True, unit='N/m')
+
+    @property
+    def presag_m(self):
+        """Mid-span pre-sag of the contact wire, m."""
+        return self.contact_wire.presag_per_mille * 1e-3 * self.span_m
+
+    def rayleigh_coefficients(self):
+        """(alpha, beta) of C = alpha M + beta K with the damping ratio met at f1 and f2."""
+        w1 = 2 * math.pi * self.damping_f1_Hz
+        w2 = 2 * math.pi * self.damping_f2_Hz
+        zeta = self.damping_ratio
+        return 2 * zeta * w1 * w2 / (w1 + w2), 2 * zeta / (w1 + w2)
+
+    def replace(self, **changes):
+        return dataclasses.replace(self, **changes)
+
+
+_LINE_KEYS = {'name', 'description', 'span_m', 'encumbrance_m', 'stagger_m', 'contact_wire', 'messenger_wire',
+              'droppers', 'steady_arm', 'messenger_support', 'damping', 'contact_stiffness_N_per_m'}
+_SECTIONS = {
+    'contact_wire': {'tension_N', 'mass_per_m_kg', 'EI_Nm2', 'presag_per_mille'},
+    'messenger_wire': {'tension_N', 'mass_per_m_kg', 'EI_Nm2'},
+    'droppers': {'positions_m', 'stiffness_N_per_m', 'contact_clamp_mass_kg', 'messenger_clamp_mass_kg'},
+    'steady_arm': {'stiffness_N_per_m', 'mass_kg'},
+    'messenger_support': {'stiffness_N_per_m'},
+    'damping': {'ratio', 'f1_Hz', 'f2_Hz'},
+}
+
+
+def line_from_dict(data, where='line'):
+    """Build :class:`LineParameters` from the mapping of a line YAML file (strict keys)."""
+    reject_unknown_keys(where, data, _LINE_KEYS)
+    for section, keys in _SECTIONS.items():
+        if section not in data:
+            raise PantoInputError(f'{where}: missing section {section!r}')
+        if not isinstance(data[section], dict):
+            raise PantoInputError(f'{where}: {section} must be a mapping')
+        reject_unknown_keys(f'{where}: {section}', data[section], keys)
+        required = keys - {'presag_per_mille'}
+        missing = sorted(required - set(data[section]))
+        if missing:
+            raise PantoInputError(f'{where}: missing key {section}.{missing[0]}')
+    for key in ('span_m', 'encumbrance_m', 'contact_stiffness_N_per_m'):
+        if key not in data:
+            raise PantoInputError(f'{where}: missing key {key!r}')
+    positions = data['droppers']['positions_m']
+    if not isinstance(positions, (list, tuple)):
+        raise PantoInputError(f'{where}: droppers.positions_m must be a list of positions in m')
+    cw, mw = data['contact_wire'], data['messenger_wire']
+    return LineParameters(
+        name=str(data.get('name', 'custom')), description=str(data.get('description', '')),
+        span_m=data['span_m'], encumbrance_m=data['encumbrance_m'], stagger_m=data.get('stagger_m', 0.0),
+        contact_wire=WireParameters(cw['tension_N'], cw['mass_per_m_kg'], cw['EI_Nm2'], cw.get('presag_per_mille', 0.0)),
+        messenger_wire=WireParameters(mw['tension_N'], mw['mass_per_m_kg'], mw['EI_Nm2']),
+        dropper_positions_m=tuple(positions),
+        dropper_stiffness_N_per_m=data['droppers']['stiffness_N_per_m'],
+        dropper_contact_clamp_mass_kg=data['droppers']['contact_clamp_mass_kg'],
+        dropper_messenger_clamp_mass_kg=data['droppers']['messenger_clamp_mass_kg'],
+        steady_arm_stiffness_N_per_m=data['steady_arm']['stiffness_N_per_m'],
+        steady_arm_mass_kg=data['steady_arm']['mass_kg'],
+        messenger_support_stiffness_N_per_m=data['messenger_support']['stiffness_N_per_m'],
+        damping_ratio=data['damping']['ratio'], damping_f1_Hz=data['damping']['f1_Hz'],
+        damping_f2_Hz=data['damping']['f2_Hz'],
+        contact_stiffness_N_per_m=data['contact_stiffness_N_per_m'])
+
+
+def load_line(name_or_path):
+    """Load a line by name (``config/lines/NAME.yaml``) or from a YAML path."""
+    path = resolve_named_file('lines', name_or_path)
+    return line_from_dict(load_yaml_mapping(path), where=str(path))
+
+
+@dataclasses.dataclass(frozen=True)
+class PlantScenario:
+    """How the plant is built and run: spans, speed, discretisation, contact-wire unevenness."""
+
+    speed_kmh: float = 280.0
+    spans: int = 12
+    dt_s: float = 1e-3
+    element_length_m: float = 0.5
+    unevenness_amplitude_m: float = 0.0     # A of Eq. (26)
+    unevenness_wavelength_m: float = 0.0    # lambda of Eq. (26); 0 = no unevenness
+    newmark_beta: float = 0.25              # average acceleration: unconditionally stable, no numerical damping
+    newmark_gamma: float = 0.5
+
+    def __post_init__(self):
+        require_range('speed', self.speed_kmh, 1.0, 500.0, unit='km/h')
+        if isinstance(self.spans, bool) or not float(self.spans).is_integer():
+            raise PantoInputError(f'spans={self.spans!r} must be a whole number of spans in [3, 400]')
+        object.__setattr__(self, 'spans', int(self.spans))
+        require_range('spans', self.spans, 3, 400)
+        require_range('dt', self.dt_s, 1e-5, 1e-2, unit='s')
+        require_range('element_length', self.element_length_m, 0.05, 10.0, unit='m')
+        require_range('unevenness amplitude', self.unevenness_amplitude_m, 0.0, 0.5, unit='m')
+        require_range('unevenness wavelength', self.unevenness_wavelength_m, 0.0, 10000.0, unit='m')
+        if self.unevenness_amplitude_m > 0 and self.unevenness_wavelength_m <= 0:
+            raise PantoInputError('unevenness wavelength must be > 0 m when the amplitude is > 0')
+        gamma = require_range('newmark_gamma', self.newmark_gamma, 0.5, 1.0)
+        require_range('newmark_beta', self.newmark_beta, 0.25 * (gamma + 0.5) ** 2, 0.5)
+
+    @property
+    def speed_m_per_s(self):
+        return self.speed_kmh / 3.6
+
+    def replace(self, **changes):
+        return dataclasses.replace(self, **changes)
