@@ -59,6 +59,12 @@ def hermite_shape(xi, length):
     return np.array([1 - 3 * xi2 + 2 * xi3, length * (xi - 2 * xi2 + xi3), 3 * xi2 - 2 * xi3, length * (xi3 - xi2)])
 
 
+def hermite_shape_slope(xi, length):
+    """dN/dx of :func:`hermite_shape` (slope of the interpolated wire), 0 <= xi <= 1."""
+    xi2 = xi * xi
+    return np.array([(6 * xi2 - 6 * xi) / length, 1 - 4 * xi + 3 * xi2, (6 * xi - 6 * xi2) / length, 3 * xi2 - 2 * xi])
+
+
 @dataclasses.dataclass(frozen=True)
 class CatenaryMesh:
     """Node positions along the line and the nodes that carry droppers and supports."""

@@ -24,7 +24,7 @@ import scipy.linalg
 import scipy.sparse
 
 from panto_msgs_py.errors import PantoInputError
-from panto_sim.catenary import Catenary, hermite_shape
+from panto_sim.catenary import Catenary, hermite_shape, hermite_shape_slope
 
 MAX_ACTIVE_SET_ITERATIONS = 50
 
@@ -62,6 +62,7 @@ class StepOutputs:
     time_s: float
     position_m: float                    # along-track position of the contact point
     wire_height_m: float                 # contact surface height at the contact point (incl. unevenness)
+    wire_slope: float                    # d(height)/dx of the contact surface at the contact point
     contact_force_N: float
     collector_acceleration_m_per_s2: float
     pantograph_displacement_m: np.ndarray
@@ -260,10 +261,25 @@ class Plant:
         x = self.contact_position(0)
         return StepOutputs(
             step=0, time_s=0.0, position_m=x, wire_height_m=self._initial_head_height - self._initial_penetration,
+            wire_slope=self._wire_slope(x, state.u),
             contact_force_N=self.uplift_force_N, collector_acceleration_m_per_s2=0.0,
             pantograph_displacement_m=state.q.copy(), pantograph_velocity_m_per_s=state.qd.copy(),
             pantograph_acceleration_m_per_s2=state.qdd.copy(), support_uplift_m=self._support_uplift(state.u),
             applied_force_N=0.0, in_contact=True, slack_droppers=0, active_set_iterations=0)
+
+    def unevenness_slope(self, x):
+        amplitude = self.scenario.unevenness_amplitude_m
+        if amplitude == 0.0:
+            return 0.0
+        wavelength = self.scenario.unevenness_wavelength_m
+        return 0.5 * amplitude * 2.0 * np.pi / wavelength * np.sin(2.0 * np.pi * x / wavelength)
+
+    def _wire_slope(self, x, u, element=None, xi=None, length=None, contact=None):
+        if element is None:
+            element, xi, length = self.catenary.contact_element(x)
+            contact = self._element_columns(element)
+        slope = hermite_shape_slope(xi, length) * contact.mask
+        return float(slope @ (contact.static_local + u[contact.safe_dofs] * contact.mask)) + self.unevenness_slope(x)
 
     def _support_uplift(self, u):
         index = self.catenary.support_cw
@@ -353,6 +369,7 @@ class Plant:
         outputs = StepOutputs(
             step=step, time_s=step * self.dt, position_m=x,
             wire_height_m=wire_free + wire_compliance * contact_force + wire_shift,
+            wire_slope=self._wire_slope(x, u_new, element, xi, length, contact),
             contact_force_N=contact_force, collector_acceleration_m_per_s2=float(qdd_new[0]),
             pantograph_displacement_m=q_new, pantograph_velocity_m_per_s=qd_new,
             pantograph_acceleration_m_per_s2=qdd_new, support_uplift_m=self._support_uplift(u_new),

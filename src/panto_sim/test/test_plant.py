@@ -1,0 +1,185 @@
+"""The coupled plant against analytic solutions, conservation laws and its own refinements."""
+import dataclasses
+
+import numpy as np
+import pytest
+
+from panto_msgs_py.errors import PantoInputError
+from panto_sim.catenary import hermite_shape
+from panto_sim.offline import simulate
+from panto_sim.params import PlantScenario, WireParameters
+from panto_sim.plant import Plant, PlantState
+
+
+def _undamped(line):
+    return line.replace(damping_ratio=0.0)
+
+
+def test_wave_travels_along_the_contact_wire_at_sqrt_T_over_rho(beijing_tianjin, dsa380):
+    # A Gaussian bump on a lone, undamped, bending-free contact wire splits into two pulses moving at
+    # c = sqrt(T / rho) (d'Alembert). The peak is located by a parabola through the three largest
+    # nodal values (0.5 m nodes, error << 1 %); Newmark's period error at these wavelengths is ~1e-4.
+    line = _undamped(beijing_tianjin).replace(
+        dropper_stiffness_N_per_m=1e-6, steady_arm_stiffness_N_per_m=0.0, steady_arm_mass_kg=0.0,
+        dropper_contact_clamp_mass_kg=0.0,
+        contact_wire=WireParameters(27000.0, 1.083, 0.0, 0.0))
+    plant = Plant(line, dsa380, PlantScenario(speed_kmh=10.0, spans=12, dt_s=5e-4))
+    catenary = plant.catenary
+    node_x = catenary.mesh.node_x
+    cw_w = catenary.reduced_index[4 * np.arange(len(node_x))]
+    cw_theta = catenary.reduced_index[4 * np.arange(len(node_x)) + 1]
+    centre, width, height = 300.0, 3.0, 0.01
+    start = plant.initial_state()
+    y = start.y.copy()
+    n = catenary.dof_count
+    y[:n] = 0.0
+    bump = height * np.exp(-((node_x - centre) / width) ** 2)
+    slope = -2.0 * (node_x - centre) / width ** 2 * bump
+    y[cw_w[cw_w >= 0]] = bump[cw_w >= 0]
+    y[cw_theta] = slope
+    state = dataclasses.replace(start, y=y)
+    steps = 1000
+    for _ in range(steps):
+        state, _ = plant.step(state, 0.0)
+    w = np.where(cw_w >= 0, state.u[np.maximum(cw_w, 0)], 0.0)
+    right = np.flatnonzero(node_x > centre + 20)
+    i = right[np.argmax(w[right])]
+    a, b, c = w[i - 1], w[i], w[i + 1]
+    peak = node_x[i] + 0.5 * (a - c) / (a - 2 * b + c) * (node_x[i + 1] - node_x[i])
+    speed = (peak - centre) / (steps * plant.dt)
+    assert speed == pytest.approx(np.sqrt(27000.0 / 1.083), rel=2e-3)
+    assert b == pytest.approx(height / 2, rel=0.02)       # each half carries half the bump
+
+
+def _run_energy(plant, steps, kick):
+    state = plant.initial_state()
+    state = dataclasses.replace(state, qd=state.qd + kick)
+    outputs = plant.initial_outputs(state)
+    catenary = plant.catenary
+    cw, mw = catenary.dropper_cw, catenary.dropper_mw
+    kd, tension0 = plant.kd, plant.dropper_tension0
+
+    def energy(state, outputs):
+        u, v, q, qd = state.u, state.v, state.q, state.qd
+        kinetic = 0.5 * v @ (plant.M @ v) + 0.5 * qd @ plant.Mp @ qd
+        strain = 0.5 * u @ (plant.K @ u) + 0.5 * q @ plant.Kp @ q
+        # A slack dropper stores only what the linear spring stores up to the slack point.
+        stretch = u[mw] - u[cw]
+        slack_point = -tension0 / kd
+        beyond = np.minimum(stretch - slack_point, 0.0)
+        strain -= 0.5 * kd * beyond @ beyond
+        contact = 0.5 * outputs.contact_force_N ** 2 / plant.kc
+        return kinetic + strain + contact - plant.uplift_force_N * q[0]
+
+    energies = [energy(state, outputs)]
+    power = [-outputs.contact_force_N * plant.speed * outputs.wire_slope]
+    for _ in range(steps):
+        state, outputs = plant.step(state, 0.0)
+        energies.append(energy(state, outputs))
+        power.append(-outputs.contact_force_N * plant.speed * outputs.wire_slope)
+    work = np.concatenate([[0.0], np.cumsum(0.5 * (np.array(power[1:]) + np.array(power[:-1])) * plant.dt)])
+    return np.array(energies), work
+
+
+def test_energy_balance_without_damping(beijing_tianjin, dsa380):
+    # Undamped: the change of total mechanical energy (catenary + pantograph + contact spring, with
+    # the uplift's potential) equals the work the moving contact point does, -F v dH/dx, integrated
+    # by the trapezoidal rule. Newmark's average-acceleration rule conserves energy exactly for the
+    # linear part; the moving load and the unilateral springs leave an O(dt^2) residual.
+    plant = Plant(_undamped(beijing_tianjin), dsa380.__class__(**{**dsa380.__dict__, 'dampings_Ns_per_m': (0.0, 0.0, 0.0)}),
+                  PlantScenario(speed_kmh=120.0, spans=4, dt_s=5e-4))
+    energies, work = _run_energy(plant, 3000, kick=np.array([0.3, 0.2, 0.1]))
+    scale = np.ptp(energies)
+    assert scale > 0.1                                   # the test moves real energy around (J)
+    np.testing.assert_allclose(energies - energies[0], work, atol=2e-3 * scale)
+
+
+def test_impulse_balance_of_the_pantograph_is_exact(beijing_tianjin, dsa380):
+    # Newmark with gamma = 1/2 integrates M q'' = f by the trapezoidal rule, so the pantograph's total
+    # momentum change equals the trapezoidal impulse of the external forces to round-off.
+    plant = Plant(beijing_tianjin, dsa380, PlantScenario(speed_kmh=300.0, spans=4))
+    result = simulate(plant, steps=2000, control_loop=_Sine(40.0, 2.0, plant.dt))
+    masses = np.asarray(dsa380.masses_kg)
+    momentum = result.pantograph_velocity_m_per_s @ masses
+    q3 = result.pantograph_displacement_m[:, -1]
+    v3 = result.pantograph_velocity_m_per_s[:, -1]
+    k3, c3 = dsa380.stiffnesses_N_per_m[-1], dsa380.dampings_Ns_per_m[-1]
+    force = -(result.contact_force_N - result.uplift_force_N) - k3 * q3 - c3 * v3
+    # The force applied over [t_k, t_k+1] acts at t_k+1 in the implicit step.
+    force[1:] += result.applied_force_N[1:]
+    impulse = np.cumsum(0.5 * (force[1:] + force[:-1]) * plant.dt)
+    np.testing.assert_allclose(momentum[1:] - momentum[0], impulse, atol=1e-9 * np.abs(impulse).max() + 1e-12)
+
+
+class _Sine:
+    def __init__(self, amplitude, frequency, dt):
+        self.amplitude, self.frequency, self.dt, self.k = amplitude, frequency, dt, 0
+
+    def command(self, outputs):
+        return self.amplitude * np.sin(2 * np.pi * self.frequency * outputs.time_s)
+
+
+def test_windowed_influence_columns_equal_full_solves(beijing_tianjin, dsa380):
+    scenario = PlantScenario(speed_kmh=360.0, spans=4)
+    windowed = Plant(beijing_tianjin, dsa380, scenario)
+    full = Plant(beijing_tianjin, dsa380, scenario)
+    full._window = full.catenary.dof_count              # every "window" is the whole line
+    a = simulate(windowed, steps=1500)
+    b = simulate(full, steps=1500)
+    np.testing.assert_allclose(a.contact_force_N, b.contact_force_N, rtol=0, atol=1e-9)
+
+
+def test_dropper_slackening_and_loss_of_contact_are_detected(beijing_tianjin, dsa380):
+    # A 30 mm, 3 m unevenness at 360 km/h throws the collector off the wire: the force is then
+    # exactly zero (unilateral contact), and droppers near the pantograph go slack.
+    plant = Plant(beijing_tianjin, dsa380, PlantScenario(speed_kmh=360.0, spans=4, unevenness_amplitude_m=0.03,
+                                                         unevenness_wavelength_m=3.0))
+    state = plant.initial_state()
+    forces, slack = [], []
+    for _ in range(1500):
+        state, outputs = plant.step(state, 0.0)
+        forces.append(outputs.contact_force_N)
+        slack.append(outputs.slack_droppers)
+    forces = np.array(forces)
+    assert np.mean(forces == 0.0) > 0.01
+    assert forces.min() == 0.0 and np.all(forces >= 0.0)
+    assert max(slack) >= 1
+
+
+def test_mean_contact_force_equals_uplift(beijing_tianjin, dsa380):
+    # Time-averaged Newton's law for the whole pantograph: mean contact force = uplift, up to the
+    # roof spring k3 = 0.1 N/m times the mean displacement and the end-point momentum (< 1 N here).
+    plant = Plant(beijing_tianjin, dsa380, PlantScenario(speed_kmh=280.0, spans=6))
+    result = simulate(plant)
+    assert result.contact_force_N.mean() == pytest.approx(plant.uplift_force_N, abs=1.0)
+
+
+def test_runs_are_deterministic(beijing_tianjin, dsa380):
+    scenario = PlantScenario(speed_kmh=320.0, spans=3)
+    a = simulate(Plant(beijing_tianjin, dsa380, scenario), steps=500)
+    b = simulate(Plant(beijing_tianjin, dsa380, scenario), steps=500)
+    assert np.array_equal(a.contact_force_N, b.contact_force_N)
+
+
+def test_refining_dt_and_element_length_changes_sigma_by_less_than_half_a_percent(beijing_tianjin, dsa380):
+    def sigma(**changes):
+        scenario = PlantScenario(speed_kmh=320.0, spans=6).replace(**changes)
+        return simulate(Plant(beijing_tianjin, dsa380, scenario)).statistics()['std_N']
+    base = sigma()
+    assert abs(sigma(dt_s=5e-4) / base - 1) < 5e-3
+    assert abs(sigma(element_length_m=0.25) / base - 1) < 5e-3
+
+
+def test_non_finite_actuator_force_is_refused(beijing_tianjin, dsa380):
+    plant = Plant(beijing_tianjin, dsa380, PlantScenario(spans=3))
+    with pytest.raises(PantoInputError, match='not finite'):
+        plant.step(plant.initial_state(), float('nan'))
+
+
+def test_scenario_bounds_are_one_line_errors():
+    with pytest.raises(PantoInputError, match=r'^speed=900 km/h is outside the allowed range \[1, 500\] km/h$'):
+        PlantScenario(speed_kmh=900.0)
+    with pytest.raises(PantoInputError, match=r'^spans=2 is outside the allowed range \[3, 400\]$'):
+        PlantScenario(spans=2)
+    with pytest.raises(PantoInputError, match='unevenness wavelength must be > 0'):
+        PlantScenario(unevenness_amplitude_m=0.01)
