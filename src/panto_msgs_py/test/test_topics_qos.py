@@ -1,0 +1,103 @@
+"""The topic table and the QoS profiles."""
+import pytest
+
+from panto_msgs_py import qos, topics
+from panto_msgs_py.topics import TOPICS
+
+
+EXPECTED = {
+    '/clock': 'rosgraph_msgs/msg/Clock',
+    'plant/pantograph_state': 'sensor_msgs/msg/JointState',
+    'plant/contact_force': 'geometry_msgs/msg/WrenchStamped',
+    'plant/collector_acceleration': 'geometry_msgs/msg/AccelStamped',
+    'plant/contact_point': 'geometry_msgs/msg/PointStamped',
+    'plant/support_uplift': 'sensor_msgs/msg/JointState',
+    'plant/applied_force': 'geometry_msgs/msg/WrenchStamped',
+    'sensors/displacement': 'sensor_msgs/msg/JointState',
+    'estimator/state': 'sensor_msgs/msg/JointState',
+    'controller/actuator_force': 'geometry_msgs/msg/WrenchStamped',
+    'controller/gain': 'std_msgs/msg/Float64MultiArray',
+    '/diagnostics': 'diagnostic_msgs/msg/DiagnosticArray',
+}
+
+
+def test_table_holds_every_topic_with_its_type():
+    assert {name: spec.msg_type for name, spec in TOPICS.items()} == EXPECTED
+    for name, spec in TOPICS.items():
+        assert spec.name == name
+        assert spec.producer in ('plant', 'sensors', 'estimator', 'controller', 'any')
+        assert spec.description
+        # The message class is importable without rclpy.init and is the declared type.
+        cls = spec.msg_class()
+        assert f'{cls.__module__.split(".")[0]}/msg/{cls.__name__}' == spec.msg_type
+
+
+def test_relative_names_grouped_by_producer():
+    for name, spec in TOPICS.items():
+        if name in ('/clock', '/diagnostics'):
+            continue
+        assert not name.startswith('/')
+        assert name.split('/')[0] == spec.producer
+    assert [s.name for s in topics.topics_by_producer('controller')] == ['controller/actuator_force', 'controller/gain']
+
+
+def test_qos_policies():
+    for name, spec in TOPICS.items():
+        assert spec.qos.reliability == 'reliable'
+        if name == 'controller/gain':
+            assert (spec.qos.durability, spec.qos.depth) == ('transient_local', 1)
+        else:
+            assert spec.qos.durability == 'volatile'
+            if name != '/diagnostics':
+                assert spec.qos.depth >= 100
+    with pytest.raises(ValueError, match='reliability'):
+        qos.QosSpec(reliability='sometimes')
+
+
+def test_qos_to_rclpy():
+    rclpy_qos = pytest.importorskip('rclpy.qos')
+    profile = TOPICS['controller/gain'].qos_profile()
+    assert profile.durability == rclpy_qos.DurabilityPolicy.TRANSIENT_LOCAL
+    assert profile.reliability == rclpy_qos.ReliabilityPolicy.RELIABLE
+    assert profile.history == rclpy_qos.HistoryPolicy.KEEP_LAST and profile.depth == 1
+    loop = TOPICS['plant/contact_force'].qos_profile()
+    assert loop.durability == rclpy_qos.DurabilityPolicy.VOLATILE and loop.depth == 100
+
+
+def test_offered_qos_yaml_is_rosbag2_v9_and_parsed_by_rosbags():
+    from rosbags.interfaces import QosDurability, QosHistory, QosReliability
+    from rosbags.rosbag2.metadata import parse_qos
+    text = qos.offered_qos_profiles_yaml(qos.ONE_SHOT)
+    assert text.splitlines()[:4] == ['- history: keep_last', '  depth: 1', '  reliability: reliable',
+                                     '  durability: transient_local']
+    [parsed] = parse_qos(text)
+    assert parsed.history == QosHistory.KEEP_LAST and parsed.depth == 1
+    assert parsed.reliability == QosReliability.RELIABLE
+    assert parsed.durability == QosDurability.TRANSIENT_LOCAL
+    assert parsed.deadline.sec == 9223372036 and parsed.deadline.nsec == 854775807
+
+
+def test_joint_and_support_names():
+    assert topics.joint_names(3) == ['collector', 'upper_frame', 'lower_frame']
+    assert topics.joint_names(2) == ['mass_1', 'mass_2']
+    assert topics.support_names(3) == ['support_0', 'support_1', 'support_2']
+    with pytest.raises(ValueError):
+        topics.joint_names(0)
+
+
+def test_resolve_names():
+    assert topics.resolve_topic_name('plant/contact_force') == '/plant/contact_force'
+    assert topics.resolve_topic_name('plant/contact_force', '/train1/') == '/train1/plant/contact_force'
+    assert topics.resolve_topic_name('/clock', '/train1') == '/clock'
+    assert topics.topic_spec('/plant/contact_force') is TOPICS['plant/contact_force']
+    with pytest.raises(KeyError):
+        topics.topic_spec('plant/nothing')
+
+
+def test_core_modules_import_without_rclpy():
+    import subprocess
+    import sys
+    code = ('import sys; import panto_msgs_py, panto_msgs_py.topics, panto_msgs_py.qos, panto_msgs_py.convert, '
+            'panto_msgs_py.param_schema, panto_msgs_py.recording, panto_msgs_py.mcap_schemas; '
+            'assert "rclpy" not in sys.modules, sorted(m for m in sys.modules if m.startswith("rclpy"))')
+    subprocess.run([sys.executable, '-c', code], check=True)
