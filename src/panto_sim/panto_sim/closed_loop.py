@@ -1,0 +1,182 @@
+"""The closed loop composed directly, without ROS: sensors -> estimator -> controller -> plant.
+
+Each stage here is what one ROS node wraps (``sensor_node``, ``estimator_node``,
+``controller_node``), with the same inputs in the same order, so a lock-step run of the graph and
+:func:`run_closed_loop` give the same trace (the golden property, tests/test_graph.py).
+
+At control step k (plant step k * m, m = ``control_period_steps``):
+    y_k     = C x_k + v_k                        (DisplacementSensors, seeded)
+    x_hat_k = filter(y_k, u_{k-1})               (fading Kalman filter, Eqs. 13-20)
+    u_k     = sat(K (x_hat_k - x_op_k)), thresholded by Eq. (25) when asked
+and u_k is held on the last mass over the next m plant steps. With ``control`` off the sensors and
+the estimator still run (so estimator accuracy can be judged) but u = 0: the passive pantograph.
+
+Operating point: the plant's pantograph coordinates are displacements from the static equilibrium
+in which the uplift F_l presses the collector on the static catenary at the start position, so the
+filter's operating point is 0 there; the controller's washout tracks the slow drift of the mean
+height along the line (see panto_controller.actuation) so the mean contact force stays F_l.
+"""
+import dataclasses
+import math
+
+import numpy as np
+
+from panto_msgs_py.errors import PantoInputError, require_range
+
+DEFAULT_SEED = 0
+
+
+@dataclasses.dataclass(frozen=True)
+class LoopSettings:
+    """Everything the estimator, controller and sensors need besides the plant itself."""
+
+    catenary_stiffness_N_per_m: float
+    K: tuple = ()
+    gamma: float = float('nan')
+    control: bool = True
+    threshold: bool = False
+    thresholds_N: tuple = ()                 # (u_s, u_h, u_l) of Eq. (25)
+    u_max_N: float = 100.0
+    washout_cutoff_Hz: float = 0.15
+    control_period_steps: int = 1
+    seed: int = DEFAULT_SEED
+    sensor_noise_std_m: float = 0.01         # sigma of each displacement sensor; R = sigma^2 (Sec. IV-A)
+    filter_alpha: float = 1.01
+    filter_process_variance: float = 1e-8
+    filter_measurement_variance_m2: float = 1e-4
+    filter_initial_variance: float = 1e-6
+    filter_disturbance_variance_N2: float = 100.0
+
+    def __post_init__(self):
+        require_range('catenary_stiffness', self.catenary_stiffness_N_per_m, 0.0, 1e6, low_open=True, unit='N/m')
+        if self.control and len(self.K) == 0:
+            raise PantoInputError('control is on but no gain K was given')
+        if self.threshold and len(self.thresholds_N) != 3:
+            raise PantoInputError('threshold is on but thresholds (u_s, u_h, u_l) were not given')
+        if isinstance(self.control_period_steps, bool) or int(self.control_period_steps) != self.control_period_steps \
+                or not 1 <= self.control_period_steps <= 1000:
+            raise PantoInputError(f'control_period_steps={self.control_period_steps!r} must be a whole number in [1, 1000]')
+        if isinstance(self.seed, bool) or int(self.seed) != self.seed or not 0 <= self.seed < 2 ** 63:
+            raise PantoInputError(f'seed={self.seed!r} must be a whole number in [0, 2^63)')
+
+    def replace(self, **changes):
+        return dataclasses.replace(self, **changes)
+
+
+def sensor_rng(seed):
+    """The sensor noise generator of a run: first child of SeedSequence(seed) (one per consumer)."""
+    return np.random.default_rng(np.random.SeedSequence(int(seed)).spawn(1)[0])
+
+
+class SensorStage:
+    """Noisy displacement sensors on every mass (panto_sim.sensors)."""
+
+    def __init__(self, settings, mass_count):
+        from panto_sim.sensors import DisplacementSensors
+        self.sensors = DisplacementSensors(settings.sensor_noise_std_m, rng=sensor_rng(settings.seed))
+        self.mass_count = mass_count
+
+    def measure(self, true_displacements_m):
+        return self.sensors.measure(true_displacements_m)
+
+
+class EstimatorStage:
+    """The fading Kalman filter at the control period, about the plant's static operating point."""
+
+    def __init__(self, settings, pantograph, uplift_force_N, control_dt_s):
+        from panto_estimator.fading_kalman import FadingKalmanFilter, pantograph_filter_model
+        model = pantograph_filter_model(
+            pantograph, control_dt_s, settings.catenary_stiffness_N_per_m, uplift_force_N=uplift_force_N,
+            operating_point=np.zeros(pantograph.mass_count), process_variance=settings.filter_process_variance,
+            measurement_variance_m2=settings.filter_measurement_variance_m2,
+            initial_variance=settings.filter_initial_variance, alpha=settings.filter_alpha,
+            disturbance_variance_N2=settings.filter_disturbance_variance_N2)
+        self.filter = FadingKalmanFilter(model)
+
+    def step(self, measurement, previous_force_N):
+        return self.filter.step(measurement, [previous_force_N])
+
+
+class ControllerStage:
+    """u = sat(K (x_hat - x_op)), optionally thresholded (Eq. 25); u = 0 with control off."""
+
+    def __init__(self, settings, control_dt_s):
+        from panto_controller.actuation import StateFeedbackActuation, ThresholdActuation
+        self.settings = settings
+        self.dt = control_dt_s
+        self.feedback = StateFeedbackActuation(K=tuple(settings.K), u_max_N=settings.u_max_N,
+                                               washout_cutoff_Hz=settings.washout_cutoff_Hz) if settings.control else None
+        self.threshold = ThresholdActuation(*settings.thresholds_N) if settings.control and settings.threshold else None
+        self._state = None
+        self.last_unprocessed_N = 0.0
+
+    def command(self, estimate):
+        if self.feedback is None:
+            return 0.0
+        if self._state is None:
+            self._state = self.feedback.initial_state(estimate)
+        force, self._state = self.feedback.step(self._state, estimate, self.dt)
+        self.last_unprocessed_N = force
+        return self.threshold.apply(force) if self.threshold is not None else force
+
+
+class ControlLoop:
+    """The three stages in series, called once per plant step by :func:`panto_sim.offline.simulate`."""
+
+    def __init__(self, settings, pantograph, uplift_force_N, plant_dt_s):
+        self.settings = settings
+        self.period = int(settings.control_period_steps)
+        control_dt = plant_dt_s * self.period
+        self.sensors = SensorStage(settings, pantograph.mass_count)
+        self.estimator = EstimatorStage(settings, pantograph, uplift_force_N, control_dt)
+        self.controller = ControllerStage(settings, control_dt)
+        self.held_force_N = 0.0
+        self.last_estimate = None
+        self.last_measurement = None
+        self.last_unprocessed_N = 0.0
+
+    def command(self, outputs):
+        if outputs.step % self.period:
+            return self.held_force_N
+        measurement = self.sensors.measure(outputs.pantograph_displacement_m)
+        estimate = self.estimator.step(measurement, self.held_force_N)
+        force = self.controller.command(estimate)
+        self.last_measurement = measurement
+        self.last_estimate = estimate
+        self.last_unprocessed_N = self.controller.last_unprocessed_N
+        self.held_force_N = float(force)
+        return self.held_force_N
+
+
+def catenary_stiffness_profile(plant, points=97):
+    """Static point-load stiffness along the central span of the plant's own FE line (slack handled)."""
+    span = plant.line.span_m
+    start = span * (plant.scenario.spans // 2)
+    positions = start + np.linspace(0.0, span, points)
+    return positions - start, plant.catenary.point_load_stiffness(positions)
+
+
+def fit_catenary_stiffness(plant, points=97, terms=8):
+    """The 8-Gaussian fit of Eq. (9) to the plant's stiffness profile (panto_controller.stiffness_fit)."""
+    from panto_controller.stiffness_fit import fit_gaussian_stiffness
+    positions, stiffness = catenary_stiffness_profile(plant, points)
+    return fit_gaussian_stiffness(positions, stiffness, plant.line.span_m, terms=terms)
+
+
+def default_catenary_stiffness(plant):
+    """k_bar for the control-oriented model: the span mean of the Eq. (9) fit (see panto_controller.design)."""
+    return float(fit_catenary_stiffness(plant).mean_stiffness)
+
+
+def run_closed_loop(plant, settings, **simulate_options):
+    """Run the plant closed by the composed loop; returns the RunResult (with estimates)."""
+    from panto_sim.offline import simulate
+    loop = ControlLoop(settings, plant.pantograph, plant.uplift_force_N, plant.dt)
+    result = simulate(plant, control_loop=loop, **simulate_options)
+    result.loop = loop
+    return result
+
+
+def rms(values):
+    values = np.asarray(values, dtype=float)
+    return float(math.sqrt(np.mean(values * values)))
