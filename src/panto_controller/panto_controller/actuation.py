@@ -1,0 +1,215 @@
+"""From the state estimate to the actuator force (Zhang et al. 2019, Eqs. 12, 24-25).
+
+* :class:`StateFeedbackActuation`: u = K (x_hat - x_op), saturated at u_max (Eq. 24 with the
+  bound of Eq. 8). The paper does not say about which point the feedback acts. The mean contact
+  force equals the uplift plus the mean of u (the pantograph's static spring k3 ~ 0.1 N/m carries
+  almost nothing), so Sec. IV-B's "the mean value remains unchanged" needs mean(u) ~ 0. Feeding
+  back absolute displacements would add K_x * x_static, tens of newtons. We therefore wash out the
+  displacements: x_op is a first-order low-pass of the estimated displacements with cutoff
+  ``washout_cutoff_Hz`` (default 0.15 Hz, a decade below the span-passing frequency v/L = 1.6-2.1 Hz
+  at 280-360 km/h on 48 m spans, so at those frequencies the feedback is K itself: the high-pass
+  x - x_op has a gain of 0.997 and a phase lead of 4-5 degrees there). Velocities are fed back
+  directly. In steady state x - x_op has zero mean, so mean(u) -> 0.
+* :class:`ThresholdActuation`, Eq. (25): u* = u_h if u > u_s else u_l, thresholds from an
+  unprocessed run by :func:`derive_thresholds`.
+* :class:`DelayActuator` (integer steps, ring buffer) and :class:`FirstOrderLag` (exact ZOH):
+  optional actuator dynamics.
+
+Every object holds parameters only; the state is passed in and returned (Drake style).
+"""
+import dataclasses
+import math
+
+import numpy as np
+
+from panto_msgs_py.errors import PantoInputError, require_range
+
+DEFAULT_WASHOUT_CUTOFF_HZ = 0.15
+
+
+@dataclasses.dataclass(frozen=True)
+class WashoutState:
+    """x_op: the low-passed displacements [x1, ..., xn] in m."""
+
+    operating_point_m: tuple
+
+
+@dataclasses.dataclass(frozen=True)
+class StateFeedbackActuation:
+    """u = sat_{u_max}(K (x_hat - x_op)) on the last mass; x_op washes out the displacements.
+
+    Parameters
+    ----------
+    K : sequence of float
+        2n gains for [x1, x1', ..., xn, xn'] (N/m, N s/m); u > 0 upward.
+    u_max_N : float
+        Saturation bound in N, > 0.
+    washout_cutoff_Hz : float
+        Cutoff of the displacement low-pass in Hz, in [0, 5]; 0 freezes x_op at its initial value.
+
+    """
+
+    K: tuple
+    u_max_N: float
+    washout_cutoff_Hz: float = DEFAULT_WASHOUT_CUTOFF_HZ
+
+    def __post_init__(self):
+        gains = np.atleast_1d(np.asarray(self.K, dtype=object)).ravel()
+        if gains.size == 0 or gains.size % 2:
+            raise PantoInputError(f'actuation.K has {gains.size} entries; it needs 2n (x1, x1_dot, ..., xn, xn_dot)')
+        object.__setattr__(self, 'K', tuple(require_range(f'actuation.K[{i}]', g) for i, g in enumerate(gains)))
+        object.__setattr__(self, 'u_max_N', require_range('actuation.u_max', self.u_max_N, 0.0, 1e5, low_open=True, unit='N'))
+        object.__setattr__(self, 'washout_cutoff_Hz',
+                           require_range('actuation.washout_cutoff', self.washout_cutoff_Hz, 0.0, 5.0, unit='Hz'))
+
+    @property
+    def mass_count(self):
+        return len(self.K) // 2
+
+    def initial_state(self, operating_point_m):
+        """Start x_op at the given displacements (e.g. the first estimate), so u starts without a kick."""
+        point = np.asarray(operating_point_m, dtype=float).ravel()
+        if point.size == 2 * self.mass_count:
+            point = point[0::2]
+        if point.size != self.mass_count or not np.all(np.isfinite(point)):
+            raise PantoInputError(
+                f'actuation: operating_point_m needs {self.mass_count} finite displacements (or a full state), got {point.size}')
+        return WashoutState(operating_point_m=tuple(float(v) for v in point))
+
+    def unsaturated_force(self, state, x_hat):
+        """K (x_hat - x_op) in N before saturation."""
+        x_hat = self._check_state(x_hat)
+        deviation = x_hat.copy()
+        deviation[0::2] -= np.asarray(state.operating_point_m)
+        return float(np.dot(self.K, deviation))
+
+    def step(self, state, x_hat, dt):
+        """Return (u, new_state): u from x_op_k (strictly causal low-pass), then x_op_{k+1}."""
+        step = require_range('actuation.dt', dt, 0.0, 1.0, low_open=True, unit='s')
+        x_hat = self._check_state(x_hat)
+        raw = self.unsaturated_force(state, x_hat)
+        u = min(max(raw, -self.u_max_N), self.u_max_N)                    # |u| <= u_max (Eq. 8, z2)
+        # x_op_{k+1} = x_op_k + (1 - e^{-2 pi f_c dt}) (x_hat_k - x_op_k): exact ZOH of tau x_op' = x - x_op.
+        blend = 1.0 - math.exp(-2.0 * math.pi * self.washout_cutoff_Hz * step)
+        previous = np.asarray(state.operating_point_m)
+        updated = previous + blend * (x_hat[0::2] - previous)
+        return u, WashoutState(operating_point_m=tuple(float(v) for v in updated))
+
+    def _check_state(self, x_hat):
+        x_hat = np.asarray(x_hat, dtype=float).ravel()
+        if x_hat.size != len(self.K) or not np.all(np.isfinite(x_hat)):
+            raise PantoInputError(f'actuation: x_hat needs {len(self.K)} finite entries, got {x_hat.size}')
+        return x_hat
+
+
+def derive_thresholds(u_history):
+    """(u_s, u_h, u_l) of Eq. (25) from an unprocessed force history (N).
+
+    Rule: u_s = median(u); u_h = mean of u over the samples above u_s; u_l = mean over the samples
+    at or below it. Applied to the same history, u* then has exactly the mean of u (the two means
+    are weighted by the counts of their samples), so the mean contact force is preserved; the paper
+    says only that the constants "can be obtained from the control force before pre-processing".
+    With a washed-out u (mean ~ 0) u_l is negative, not "positive" as the paper states.
+    """
+    u = np.asarray(u_history, dtype=float).ravel()
+    if u.size < 2 or not np.all(np.isfinite(u)):
+        raise PantoInputError(f'derive_thresholds: u_history needs >= 2 finite samples, got {u.size}')
+    u_s = float(np.median(u))
+    above = u[u > u_s]
+    below = u[u <= u_s]
+    u_h = float(np.mean(above)) if above.size else u_s
+    u_l = float(np.mean(below))
+    return u_s, u_h, u_l
+
+
+@dataclasses.dataclass(frozen=True)
+class ThresholdActuation:
+    """Eq. (25): u* = u_h if u > u_s, else u_l (N)."""
+
+    u_s: float
+    u_h: float
+    u_l: float
+
+    def __post_init__(self):
+        for name in ('u_s', 'u_h', 'u_l'):
+            object.__setattr__(self, name, require_range(f'threshold.{name}', getattr(self, name), unit='N'))
+        if self.u_h < self.u_l:
+            raise PantoInputError(f'threshold.u_h={self.u_h:g} N must be >= threshold.u_l={self.u_l:g} N')
+
+    @classmethod
+    def from_history(cls, u_history):
+        return cls(*derive_thresholds(u_history))
+
+    def apply(self, u):
+        """u* for a force or an array of forces (stateless)."""
+        values = np.where(np.asarray(u, dtype=float) > self.u_s, self.u_h, self.u_l)
+        return float(values) if np.ndim(u) == 0 else values
+
+
+def count_actions(u_star, dt):
+    """(number of switches, longest time u* holds one value in s) of a processed force history.
+
+    A switch is a change of value between consecutive samples. The longest interval counts runs
+    at the ends of the record as well (they are lower bounds of the true hold time).
+    """
+    step = require_range('count_actions.dt', dt, 0.0, low_open=True, unit='s')
+    values = np.asarray(u_star, dtype=float).ravel()
+    if values.size == 0:
+        return 0, 0.0
+    changes = np.flatnonzero(values[1:] != values[:-1]) + 1
+    boundaries = np.concatenate([[0], changes, [values.size]])
+    longest = int(np.max(np.diff(boundaries)))
+    return int(changes.size), longest * step
+
+
+@dataclasses.dataclass(frozen=True)
+class DelayState:
+    buffer: tuple
+    head: int = 0
+
+
+@dataclasses.dataclass(frozen=True)
+class DelayActuator:
+    """Pure delay of ``delay_steps`` control periods (ring buffer of the last commands)."""
+
+    delay_steps: int
+
+    def __post_init__(self):
+        if isinstance(self.delay_steps, bool) or not isinstance(self.delay_steps, (int, np.integer)) \
+                or not 0 <= self.delay_steps <= 100000:
+            raise PantoInputError(f'actuator.delay_steps={self.delay_steps!r} must be an integer in [0, 100000]')
+
+    def initial_state(self, initial_force_N=0.0):
+        force = require_range('actuator.initial_force', initial_force_N, unit='N')
+        return DelayState(buffer=(force,) * self.delay_steps, head=0)
+
+    def step(self, state, u_command):
+        """Return (u applied now, new state): the command of ``delay_steps`` steps ago."""
+        command = require_range('actuator.u_command', u_command, unit='N')
+        if self.delay_steps == 0:
+            return command, state
+        output = state.buffer[state.head]
+        buffer = state.buffer[:state.head] + (command,) + state.buffer[state.head + 1:]
+        return output, DelayState(buffer=buffer, head=(state.head + 1) % self.delay_steps)
+
+
+@dataclasses.dataclass(frozen=True)
+class FirstOrderLag:
+    """Actuator lag tau y' = u - y, discretised exactly for u held over each step (ZOH)."""
+
+    time_constant_s: float
+
+    def __post_init__(self):
+        object.__setattr__(self, 'time_constant_s',
+                           require_range('actuator.time_constant', self.time_constant_s, 0.0, 10.0, low_open=True, unit='s'))
+
+    def initial_state(self, initial_force_N=0.0):
+        return require_range('actuator.initial_force', initial_force_N, unit='N')
+
+    def step(self, state, u_command, dt):
+        """Return (y(t + dt), new state) for u_command held over [t, t + dt]."""
+        step = require_range('actuator.dt', dt, 0.0, low_open=True, unit='s')
+        command = require_range('actuator.u_command', u_command, unit='N')
+        decay = math.exp(-step / self.time_constant_s)
+        y = decay * float(state) + (1.0 - decay) * command               # y_{k+1} = e^{-dt/tau} y_k + (1 - e^{-dt/tau}) u_k
+        return y, y

@@ -1,0 +1,73 @@
+"""Noisy displacement sensors on the pantograph masses (Zhang et al. 2019, Sec. III-B and IV-A).
+
+The paper assumes that the vertical displacement of every mass is measured and that the
+measurement noise is zero-mean Gaussian white noise with covariance R = diag(1e-4, 1e-4, 1e-4) m^2,
+i.e. a standard deviation of 0.01 m per channel (Sec. IV-A). :class:`DisplacementSensors` adds
+that noise to the true displacements. The random generator is passed in (one ``seed`` split with
+``np.random.SeedSequence(seed).spawn(n)`` upstream), so a run is deterministic.
+
+The sensor holds no time state: ``measure`` draws one sample per call from the generator it was
+given, and the generator's state is the only thing that advances.
+"""
+import numpy as np
+
+from panto_msgs_py.errors import PantoInputError, require_range
+
+#: Standard deviation of each displacement channel in m (Sec. IV-A: R = 1e-4 m^2).
+DEFAULT_NOISE_STD_M = 0.01
+
+
+class DisplacementSensors:
+    """Gaussian displacement sensors, one channel per pantograph mass.
+
+    Parameters
+    ----------
+    noise_std_m : float or sequence of float
+        Standard deviation of each channel in m, >= 0 (0 gives exact measurements). A scalar
+        applies to every channel and accepts any channel count; a sequence fixes the count.
+    rng : numpy.random.Generator
+        The seeded generator that draws the noise.
+
+    """
+
+    def __init__(self, noise_std_m=DEFAULT_NOISE_STD_M, rng=None):
+        if not isinstance(rng, np.random.Generator):
+            raise PantoInputError(
+                f'sensors.rng={type(rng).__name__} must be a numpy.random.Generator (np.random.default_rng(seed))')
+        values = np.atleast_1d(np.asarray(noise_std_m, dtype=object))
+        if values.ndim != 1 or values.size == 0:
+            raise PantoInputError(f'sensors.noise_std_m={noise_std_m!r} must be a number or a non-empty list of numbers')
+        stds = [require_range(f'sensors.noise_std_m[{i}]', value, 0.0, 1.0, unit='m') for i, value in enumerate(values)]
+        self._scalar = np.ndim(noise_std_m) == 0
+        self._noise_std_m = np.array(stds)
+        self._rng = rng
+
+    @property
+    def noise_std_m(self):
+        """Standard deviation per channel in m (a copy)."""
+        return self._noise_std_m.copy()
+
+    def covariance(self, channel_count=None):
+        """Measurement covariance R = diag(sigma^2) in m^2 for the filter (Eq. 13, R_k)."""
+        count = self._channel_count(channel_count)
+        return np.diag(np.broadcast_to(self._noise_std_m ** 2, (count,)).copy())
+
+    def _channel_count(self, count):
+        if count is None:
+            return self._noise_std_m.size
+        if not self._scalar and count != self._noise_std_m.size:
+            raise PantoInputError(
+                f'sensors: {count} displacements given, noise_std_m has {self._noise_std_m.size} channels; they must match')
+        return count
+
+    def measure(self, true_displacements_m):
+        """Return y = x + v, v ~ N(0, diag(sigma^2)), for the true mass displacements in m."""
+        true = np.asarray(true_displacements_m, dtype=float)
+        if true.ndim != 1 or true.size == 0:
+            raise PantoInputError(
+                f'sensors.measure: true_displacements_m must be a 1-D array of mass displacements, got shape {true.shape}')
+        if not np.all(np.isfinite(true)):
+            raise PantoInputError('sensors.measure: true_displacements_m must be finite numbers')
+        count = self._channel_count(true.size)
+        std = np.broadcast_to(self._noise_std_m, (count,))
+        return true + std * self._rng.standard_normal(count)
