@@ -1,0 +1,192 @@
+"""The offline runner's MCAP writer: one run as the ROS graph would have recorded it.
+
+:class:`McapRunWriter` is an ``on_step`` callback of :func:`panto_sim.offline.simulate`. For every
+plant step k it writes the messages the lock-step graph publishes for that step, on the topics
+and types of :data:`panto_msgs_py.topics.TOPICS`, with log time = header stamp = k * dt_ns
+(integer nanoseconds, never summed floats):
+
+=============================  ==========================  ================================
+topic                          written                     content
+=============================  ==========================  ================================
+``/clock``                     every step                  t_k
+``plant/pantograph_state``     every step                  q (displacements from the static
+                                                           state) and q' of every mass
+``plant/contact_force``        every step                  F_c [N] in wrench.force.z
+``plant/collector_acceleration`` every step                x1'' [m/s^2]
+``plant/contact_point``        every step                  x along track, z = wire height
+``plant/support_uplift``       every step                  uplift at ``support_<i>``
+``plant/applied_force``        every step                  force applied on the last mass
+``sensors/displacement``       each control step, loop     y_k (noisy displacements)
+``estimator/state``            each control step, loop     x_hat_k (positions, velocities)
+``controller/actuator_force``  every step                  commanded u_k (0 when passive)
+``controller/gain``            once, at t_0                K then gamma (when a gain is set)
+=============================  ==========================  ================================
+
+The ``panto_run`` metadata record holds what identifies and reruns the run (seed, line, speed,
+pantograph, K, gamma, mode ``offline``, versions, parameter digest, plus the geometry the report
+needs: dt, span, line length, support positions, analysis section); ``panto_parameters`` holds the
+full parameter set as canonical JSON. All writes use :class:`~panto_msgs_py.recording.RunRecorder`'s
+fast path (exact-size CDR, a few microseconds per message).
+"""
+import dataclasses
+import json
+import math
+
+import numpy as np
+
+from panto_msgs_py import topics as T
+from panto_msgs_py.convert import ns_from_seconds
+from panto_msgs_py.recording import RunRecorder, run_metadata
+
+ANALYSIS_SPANS = 2
+RUN_END_METADATA_NAME = 'panto_run_end'
+
+
+def _finite_or_none(value):
+    """NaN and infinities become None: the parameter record is strict JSON."""
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    if isinstance(value, dict):
+        return {key: _finite_or_none(item) for key, item in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_finite_or_none(item) for item in value]
+    return value
+
+
+def run_parameters(plant, settings=None):
+    """The full parameter set of a run (JSON-able): line, pantograph, scenario, start, loop settings."""
+    return _finite_or_none({
+        'line': dataclasses.asdict(plant.line),
+        'pantograph': plant.pantograph.to_dict(),
+        'scenario': dataclasses.asdict(plant.scenario),
+        'start_position_m': float(plant.start_position_m),
+        'loop': None if settings is None else dataclasses.asdict(settings),
+    })
+
+
+def plant_run_metadata(plant, settings=None, mode='offline', extra=None):
+    """The ``panto_run`` record of a run of ``plant`` (closed by ``settings`` or passive)."""
+    from panto_sim.closed_loop import DEFAULT_SEED
+    from panto_sim.metrics import central_section
+    K = tuple(settings.K) if settings is not None else ()
+    gamma = settings.gamma if settings is not None else float('nan')
+    metadata = run_metadata(
+        seed=settings.seed if settings is not None else DEFAULT_SEED, line=plant.line.name,
+        speed_kmh=plant.scenario.speed_kmh, pantograph=plant.pantograph.name, gain=K, gamma=gamma, mode=mode,
+        parameters=run_parameters(plant, settings))
+    section = central_section(plant.line_length_m, plant.line.span_m, ANALYSIS_SPANS)
+    metadata.update({
+        'control': 'passive' if settings is None else ('on' if settings.control else 'off'),
+        'dt_s': repr(float(plant.dt)),
+        'dt_ns': str(ns_from_seconds(plant.dt)),
+        'spans': str(plant.scenario.spans),
+        'span_m': repr(float(plant.line.span_m)),
+        'line_length_m': repr(float(plant.line_length_m)),
+        'start_position_m': repr(float(plant.start_position_m)),
+        'total_steps': str(plant.total_steps),
+        'uplift_force_N': repr(float(plant.uplift_force_N)),
+        'support_positions_m': json.dumps([float(x) for x in plant.support_positions_m]),
+        'analysis_spans': str(ANALYSIS_SPANS),
+        'analysis_section_m': json.dumps([float(section[0]), float(section[1])]),
+        'element_length_m': repr(float(plant.scenario.element_length_m)),
+        'unevenness_m': json.dumps([plant.scenario.unevenness_amplitude_m, plant.scenario.unevenness_wavelength_m]),
+        'control_period_steps': str(settings.control_period_steps if settings is not None else 1),
+    })
+    if extra:
+        metadata.update({key: value if isinstance(value, str) else json.dumps(value) for key, value in extra.items()})
+    return metadata
+
+
+class McapRunWriter:
+    """Write a run of the offline runner to MCAP: ``simulate(plant, loop, on_step=writer.on_step)``.
+
+    Parameters
+    ----------
+    path : str or path-like
+        The ``.mcap`` file to create (its directory must exist).
+    plant : panto_sim.plant.Plant
+        The plant being run (names, dt, geometry and parameters come from it).
+    settings : panto_sim.closed_loop.LoopSettings or None
+        The loop settings of a closed-loop run (gain, seed, filter); None for a passive run.
+    metadata : dict, optional
+        Extra ``panto_run`` keys, or overrides (e.g. ``{'mode': 'offline', 'command': '...'}``).
+
+    A context manager; :meth:`close` writes the summary. ``mode`` names the run mode stored in the
+    metadata (``offline``), ``chunk_size``/``compression`` go to the recorder.
+
+    """
+
+    def __init__(self, path, plant, settings=None, metadata=None, *, mode='offline', namespace='/',
+                 chunk_size=None, compression='zstd'):
+        options = {} if chunk_size is None else {'chunk_size': chunk_size}
+        self.plant = plant
+        self.settings = settings
+        self.metadata = plant_run_metadata(plant, settings, mode=mode, extra=metadata)
+        self.recorder = RunRecorder(path, self.metadata, namespace=namespace, compression=compression, **options)
+        self.recorder.add_parameters(run_parameters(plant, settings))
+        self.dt_ns = ns_from_seconds(plant.dt)
+        self.joint_names = T.joint_names(plant.n_masses)
+        self.support_names = T.support_names(len(plant.support_positions_m))
+        self.period = int(settings.control_period_steps) if settings is not None else 1
+        self.steps_written = 0
+        self._gain_written = False
+
+    @property
+    def path(self):
+        return self.recorder.path
+
+    def stamp_ns(self, step):
+        """t_k = k * dt_ns."""
+        return int(step) * self.dt_ns
+
+    def on_step(self, outputs, commanded, control_loop=None):
+        """Write step ``outputs.step``: the ``on_step`` callback of :func:`panto_sim.offline.simulate`."""
+        r = self.recorder
+        t = self.stamp_ns(outputs.step)
+        if not self._gain_written:
+            self._gain_written = True
+            if self.settings is not None and len(self.settings.K):
+                r.write_gain(t, self.settings.K, self.settings.gamma)
+        r.write_clock(t)
+        r.write_joint_state(T.PANTOGRAPH_STATE, t, self.joint_names, outputs.pantograph_displacement_m,
+                            outputs.pantograph_velocity_m_per_s)
+        r.write_wrench_z(T.CONTACT_FORCE, t, outputs.contact_force_N)
+        r.write_accel_z(T.COLLECTOR_ACCELERATION, t, outputs.collector_acceleration_m_per_s2)
+        r.write_point(T.CONTACT_POINT, t, outputs.position_m, 0.0, outputs.wire_height_m)
+        r.write_joint_state(T.SUPPORT_UPLIFT, t, self.support_names, outputs.support_uplift_m)
+        r.write_wrench_z(T.APPLIED_FORCE, t, outputs.applied_force_N)
+        estimate = getattr(control_loop, 'last_estimate', None) if control_loop is not None else None
+        if estimate is not None and outputs.step % self.period == 0:
+            r.write_joint_state(T.DISPLACEMENT, t, self.joint_names, control_loop.last_measurement)
+            estimate = np.asarray(estimate, dtype=float)
+            r.write_joint_state(T.ESTIMATOR_STATE, t, self.joint_names, estimate[0::2], estimate[1::2])
+        r.write_wrench_z(T.ACTUATOR_FORCE, t, commanded)
+        self.steps_written += 1
+
+    def close(self):
+        """Record how many steps were written, then finish the file (idempotent)."""
+        if not self.recorder.closed:
+            self.recorder.add_metadata(RUN_END_METADATA_NAME, {'steps_written': str(self.steps_written),
+                                                               'last_stamp_ns': str(self.stamp_ns(max(self.steps_written - 1, 0)))})
+        self.recorder.close()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, exc_type, exc, tb):
+        self.close()
+
+
+def simulate_to_mcap(path, plant, settings=None, metadata=None, **simulate_options):
+    """Run ``plant`` (closed by ``settings``, or passive when None) and write the run to ``path``.
+
+    Returns the :class:`~panto_sim.offline.RunResult` (``result.mcap_path`` is the file).
+    """
+    from panto_sim.closed_loop import ControlLoop
+    from panto_sim.offline import simulate
+    loop = None if settings is None else ControlLoop(settings, plant.pantograph, plant.uplift_force_N, plant.dt)
+    with McapRunWriter(path, plant, settings, metadata) as writer:
+        result = simulate(plant, control_loop=loop, on_step=writer.on_step, **simulate_options)
+    result.loop = loop
+    result.mcap_path = str(path)
+    return result
