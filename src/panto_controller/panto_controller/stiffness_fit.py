@@ -9,8 +9,8 @@ beyond |j| = 2 weigh less than e^-25.
 
 The fit is deterministic: b_i start evenly spread over the span, c_i at the spacing L/terms, and
 a_i from a linear least-squares solve at those b_i, c_i (the sum is linear in a_i); then
-:func:`scipy.optimize.least_squares` (the 'trf' engine of ``curve_fit``, bounded, analytic Jacobian)
-refines all 3*terms parameters. A second start with half the width guards against a local minimum;
+:func:`scipy.optimize.least_squares` (the engine of ``curve_fit``; Levenberg-Marquardt, analytic
+Jacobian, widths kept in (L/1000, L/2) by a sigmoid) refines all 3*terms parameters. A second start with half the width guards against a local minimum;
 the better of the two is kept.
 
 ``write_stiffness_yaml``/``load_stiffness_yaml`` store a fit under ``config/stiffness/`` for the
@@ -102,6 +102,9 @@ def fit_gaussian_stiffness(positions_m, stiffness_N_per_m, span_m, terms=8, *, m
         Span length L in m.
     terms : int
         Number of Gaussians (Eq. 9 uses 8).
+    max_evaluations : int
+        Residual evaluations per start; the fit of a smooth profile creeps on in a flat valley long
+        after it is good to 1e-4 (measured: 3e-5 of a 1/(1 - 0.5 cos) profile after 400).
 
     Returns
     -------
@@ -125,43 +128,54 @@ def fit_gaussian_stiffness(positions_m, stiffness_N_per_m, span_m, terms=8, *, m
     s_mod = np.mod(s, span)
     scale = float(np.mean(k))
 
-    def model(x, *params):
-        p = np.asarray(params)
-        return _periodic_gaussians(x, p[:terms] * scale, p[terms:2 * terms], p[2 * terms:], span) / scale
+    width_min, width_max = span / 1000.0, span / 2.0
 
-    def jacobian(x, *params):
+    def widths(theta):
+        # c = c_min + (c_max - c_min) sigmoid(theta) keeps L/1000 < c < L/2 without bounds, so that MINPACK's
+        # Levenberg-Marquardt ('lm') applies: it needs no threaded BLAS, which made 'trf' 10x slower on a busy
+        # 2-core machine. b needs no bound (the sum is periodic in b).
+        sigmoid = 0.5 * (1.0 + np.tanh(0.5 * theta))
+        return width_min + (width_max - width_min) * sigmoid, (width_max - width_min) * sigmoid * (1.0 - sigmoid)
+
+    def unpack(p):
+        c, dc_dtheta = widths(p[2 * terms:])
+        return p[:terms], p[terms:2 * terms], c, dc_dtheta
+
+    def residual(p):
+        a, b, c, _ = unpack(p)
+        return _periodic_gaussians(s_mod, a, b, c, span) - k / scale
+
+    def jacobian(p):
         # d/da_i, d/db_i, d/dc_i of sum_j a_i g_ij with g_ij = exp(-(r_ij/c_i)^2), r_ij = s - b_i + j L.
-        p = np.asarray(params)
-        a, b, c = p[:terms], p[terms:2 * terms], p[2 * terms:]
-        r = x[:, None, None] - b[:, None] + _IMAGES * span                      # (samples, terms, images)
+        a, b, c, dc_dtheta = unpack(p)
+        r = s_mod[:, None, None] - b[:, None] + _IMAGES * span                  # (samples, terms, images)
         g = np.exp(-(r / c[:, None]) ** 2)
         d_a = g.sum(axis=2)
         d_b = a * (g * 2.0 * r / c[:, None] ** 2).sum(axis=2)
         d_c = a * (g * 2.0 * r ** 2 / c[:, None] ** 3).sum(axis=2)
-        return np.concatenate([d_a, d_b, d_c], axis=1)
+        return np.concatenate([d_a, d_b, d_c * dc_dtheta], axis=1)
 
-    lower = np.concatenate([np.full(terms, -np.inf), np.full(terms, -0.5 * span), np.full(terms, span / 1000.0)])
-    upper = np.concatenate([np.full(terms, np.inf), np.full(terms, 1.5 * span), np.full(terms, span / 2.0)])
     best = None
     # Deterministic starts: centres spread evenly over the span, widths at the spacing and at half of it
     # (two starts because a sum of Gaussians has local minima), amplitudes by linear least squares.
     for width_factor in (1.0, 0.5):
         b0 = (np.arange(terms) + 0.5) * span / terms
-        c0 = np.full(terms, min(width_factor * span / terms, 0.5 * span))
+        c0 = np.clip(np.full(terms, width_factor * span / terms), 1.01 * width_min, 0.99 * width_max)
         basis = np.stack([_periodic_gaussians(s_mod, np.eye(terms)[i], b0, c0, span) for i in range(terms)], axis=1)
         a0 = np.linalg.lstsq(basis, k, rcond=None)[0]
-        start = np.clip(np.concatenate([a0 / scale, b0, c0]), lower + 1e-9 * span, upper - 1e-9 * span)
+        fraction = (c0 - width_min) / (width_max - width_min)
+        theta0 = np.log(fraction / (1.0 - fraction))
         # least_squares is the engine of curve_fit; called directly so that an evaluation limit returns the
         # best fit so far (judged by rms/max error below) instead of raising.
-        result = scipy.optimize.least_squares(
-            lambda p: model(s_mod, *p) - k / scale, start, jac=lambda p: jacobian(s_mod, *p), bounds=(lower, upper),
-            method='trf', x_scale='jac', max_nfev=max_evaluations, ftol=1e-10, xtol=1e-10, gtol=1e-10)
+        result = scipy.optimize.least_squares(residual, np.concatenate([a0 / scale, b0, theta0]), jac=jacobian,
+                                              method='lm', x_scale='jac', max_nfev=max_evaluations,
+                                              ftol=1e-12, xtol=1e-12, gtol=1e-12)
         if np.all(np.isfinite(result.x)) and (best is None or result.cost < best.cost):
             best = result
     if best is None:
         raise PantoInputError('stiffness: the Gaussian fit diverged (non-finite coefficients)')
-    params = best.x
-    a, b, c = params[:terms] * scale, params[terms:2 * terms], params[2 * terms:]
+    a, b, c, _ = unpack(best.x)
+    a = a * scale
     residual = _periodic_gaussians(s_mod, a, b, c, span) - k
     return StiffnessFit(a=tuple(a), b=tuple(b), c=tuple(c), span_m=span,
                         rms_error=float(np.sqrt(np.mean(residual ** 2))),
