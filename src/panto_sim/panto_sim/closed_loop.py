@@ -148,6 +148,37 @@ class ControlLoop:
         return self.held_force_N
 
 
+class ActuatorStage:
+    """Optional actuator dynamics between the commanded and the applied force, one call per plant step.
+
+    ``kind``: ``none`` (applied = commanded), ``delay`` (pure delay of ``delay_steps`` plant steps)
+    or ``lag`` (first-order lag, time constant ``time_constant_s``). The plant node applies it on the
+    plant side; :func:`panto_sim.offline.simulate` takes it as ``actuator=`` (``apply(command)``).
+    """
+
+    KINDS = ('none', 'delay', 'lag')
+
+    def __init__(self, kind='none', dt_s=1e-3, delay_steps=0, time_constant_s=0.01):
+        from panto_controller.actuation import DelayActuator, FirstOrderLag
+        if kind not in self.KINDS:
+            raise PantoInputError(f'actuator_model={kind!r} is not allowed: choose one of {", ".join(self.KINDS)}')
+        self.kind = kind
+        self.dt = dt_s
+        self.model = {'none': None, 'delay': lambda: DelayActuator(int(delay_steps)),
+                      'lag': lambda: FirstOrderLag(float(time_constant_s))}[kind]
+        self.model = self.model() if self.model is not None else None
+        self._state = self.model.initial_state(0.0) if self.model is not None else None
+
+    def apply(self, command_N):
+        if self.model is None:
+            return float(command_N)
+        if self.kind == 'delay':
+            applied, self._state = self.model.step(self._state, command_N)
+        else:
+            applied, self._state = self.model.step(self._state, command_N, self.dt)
+        return float(applied)
+
+
 def catenary_stiffness_profile(plant, points=97):
     """Static point-load stiffness along the central span of the plant's own FE line (slack handled)."""
     span = plant.line.span_m

@@ -1,0 +1,199 @@
+"""What every panto node shares: the scenario parameters, the Jazzy ``main()``, drop counters.
+
+* :class:`ScenarioParameters`: the parameters every node declares under the same names as the
+  ``scripts/run_sil.sh`` flags (``line``, ``speed`` in km/h, ``spans``, ``pantograph``, ``seed``,
+  ``control``, ``threshold``, ``dt``, ``control_period_steps``, ...). ``config/sil.yaml`` sets them
+  once in its ``/**`` block, so ``-p speed:=320.0`` after the params file overrides them for every
+  node (a node-specific key would beat a ``-p``: ros2-tooling.md, section 7).
+* :func:`run_node`: ``rclpy.init(args=args)``, build, a ``spin_once`` loop until the node says it
+  is done, ``except (KeyboardInterrupt, ExternalShutdownException)``, ``finally`` summary, destroy,
+  ``rclpy.try_shutdown()``. A bad parameter is one line on stderr and exit status 2.
+* :class:`Diagnostics`: counts of dropped / late / stale inputs, published on ``/diagnostics``
+  whenever a count changes (and once a wall-clock second), logged once per reason, summed up at exit.
+"""
+import dataclasses
+import sys
+import time
+
+from panto_msgs_py.errors import EXIT_BAD_INPUT, PantoInputError
+from panto_msgs_py.param_schema import param_field
+
+EXIT_FAILURE = 1
+
+
+@dataclasses.dataclass(frozen=True)
+class ScenarioParameters:
+    """Scenario parameters shared by the four nodes (and the run_sil.sh flags of the same names)."""
+
+    line: str = param_field('beijing_tianjin', 'line name in config/lines or a path to a line YAML file', read_only=True)
+    speed: float = param_field(280.0, 'train speed', 'km/h', 1.0, 500.0, read_only=True)
+    spans: int = param_field(12, 'number of spans modelled', '', 3, 400, read_only=True)
+    pantograph: str = param_field('dsa380', 'pantograph name in config/pantographs or a YAML path', read_only=True)
+    dt: float = param_field(1e-3, 'plant time step', 's', 1e-5, 1e-2, read_only=True)
+    element_length: float = param_field(0.5, 'largest finite-element length of the catenary', 'm', 0.05, 10.0,
+                                        read_only=True)
+    unevenness_amplitude: float = param_field(0.0, 'contact-wire unevenness amplitude A of Eq. (26)', 'm', 0.0, 0.5,
+                                              read_only=True)
+    unevenness_wavelength: float = param_field(0.0, 'contact-wire unevenness wavelength of Eq. (26); 0 = none', 'm',
+                                               0.0, 10000.0, read_only=True)
+    control_period_steps: int = param_field(1, 'plant steps per control period m (control at steps k*m)', '', 1, 1000,
+                                            read_only=True)
+    seed: int = param_field(0, 'seed of the run (sensor noise: first child of SeedSequence(seed))', '', 0,
+                            2 ** 63 - 1, read_only=True)
+    control: bool = param_field(True, 'active control; false publishes 0 N each control step (passive)',
+                                read_only=True)
+    threshold: bool = param_field(False, 'threshold the command by Eq. (25) (u_s, u_h, u_l)', read_only=True)
+    catenary_stiffness: float = param_field(0.0, 'k_bar of the control model; 0 = span mean of the Eq. (9) fit of '
+                                                 'the line built from these parameters', 'N/m', 0.0, 1e6,
+                                            read_only=True)
+
+    def __post_init__(self):
+        if self.unevenness_amplitude > 0.0 and self.unevenness_wavelength <= 0.0:
+            raise PantoInputError('unevenness_wavelength must be > 0 m when unevenness_amplitude > 0 m')
+
+    @property
+    def control_dt_s(self):
+        return self.dt * self.control_period_steps
+
+    @property
+    def dt_ns(self):
+        return round(self.dt * 1e9)
+
+    def build_plant(self):
+        """The plant core these parameters describe (the estimator and controller build it for k_bar)."""
+        from panto_msgs_py.pantograph import load_pantograph
+        from panto_sim.params import PlantScenario, load_line
+        from panto_sim.plant import Plant
+        scenario = PlantScenario(speed_kmh=self.speed, spans=self.spans, dt_s=self.dt,
+                                 element_length_m=self.element_length,
+                                 unevenness_amplitude_m=self.unevenness_amplitude,
+                                 unevenness_wavelength_m=self.unevenness_wavelength)
+        return Plant(load_line(self.line), load_pantograph(self.pantograph), scenario)
+
+    def load_pantograph(self):
+        from panto_msgs_py.pantograph import load_pantograph
+        return load_pantograph(self.pantograph)
+
+    def catenary_stiffness_N_per_m(self):
+        """k_bar: the parameter when > 0, else the Eq. (9) fit on the plant built from these parameters."""
+        if self.catenary_stiffness > 0.0:
+            return float(self.catenary_stiffness)
+        from panto_sim.closed_loop import default_catenary_stiffness
+        return default_catenary_stiffness(self.build_plant())
+
+
+def check_dt_ns(params):
+    """dt must be a whole number of nanoseconds: stamps t_k = k * dt_ns are exact integers."""
+    dt_ns = params.dt_ns
+    if abs(dt_ns - params.dt * 1e9) > 1e-6 * max(1.0, dt_ns):
+        raise PantoInputError(f'dt={params.dt!r} s must be a whole number of nanoseconds')
+    return dt_ns
+
+
+def default_use_sim_time(node):
+    """All panto nodes follow ``/clock`` unless ``use_sim_time`` was set explicitly."""
+    from rclpy.parameter import Parameter
+    if 'use_sim_time' not in getattr(node, '_parameter_overrides', {}):
+        node.set_parameters([Parameter('use_sim_time', Parameter.Type.BOOL, True)])
+
+
+def steady_clock():
+    from rclpy.clock import Clock, ClockType
+    return Clock(clock_type=ClockType.STEADY_TIME)
+
+
+class Diagnostics:
+    """Counts of a node's refused and missing inputs, reported on ``/diagnostics``, in the log and at exit."""
+
+    def __init__(self, node, keys, report_every_s=1.0):
+        from panto_msgs_py import topics
+        self.node = node
+        self.counts = {key: 0 for key in keys}
+        self.message = ''
+        self._spec = topics.TOPICS[topics.DIAGNOSTICS]
+        self._pub = node.create_publisher(self._spec.msg_class(), topics.DIAGNOSTICS, self._spec.qos_profile())
+        self._logged = set()
+        self._dirty = False
+        self._timer = node.create_timer(report_every_s, self.publish, clock=steady_clock())
+
+    def count(self, key, reason=None, log_every=1000):
+        """Add one to ``key``; log the reason the first time and every ``log_every``-th time."""
+        self.counts[key] = self.counts.get(key, 0) + 1
+        n = self.counts[key]
+        if reason and (key not in self._logged or n % log_every == 0):
+            self._logged.add(key)
+            self.node.get_logger().warning(f'{key} #{n}: {reason}')
+        self._dirty = True
+        self.publish()
+
+    def publish(self):
+        from panto_msgs_py.convert import diagnostic_counts_msg
+        try:
+            stamp = self.node.get_clock().now().to_msg()
+            self._pub.publish(diagnostic_counts_msg(stamp, self.node.get_name(), self.counts, self.message))
+        except Exception:       # context shutting down: diagnostics are best effort
+            pass
+        self._dirty = False
+
+    def summary(self):
+        return ', '.join(f'{key}={value}' for key, value in sorted(self.counts.items()))
+
+
+def spin_until(executor, condition, timeout_s, step_s=0.01):
+    """Spin ``executor`` until ``condition()`` or the wall-clock deadline; returns condition()."""
+    deadline = time.monotonic() + timeout_s
+    while not condition() and time.monotonic() < deadline:
+        executor.spin_once(timeout_sec=step_s)
+    return condition()
+
+
+def make_executor(kind, context):
+    """``single`` (SingleThreadedExecutor) or ``events`` (EventsExecutor, only ever driven by spin_once)."""
+    if kind == 'events':
+        from rclpy.experimental import EventsExecutor
+        return EventsExecutor(context=context)
+    from rclpy.executors import SingleThreadedExecutor
+    return SingleThreadedExecutor(context=context)
+
+
+def run_node(node_class, args=None, prog=None):
+    """The Jazzy ``main()`` shape around ``node_class(context=...)``; returns the exit status.
+
+    The node may define ``done`` (stop spinning when true), ``exit_code`` and ``finish()``
+    (called once at the end, e.g. to print statistics and the diagnostics summary).
+    """
+    import os
+
+    import rclpy
+    from rclpy.executors import ExternalShutdownException
+    prog = prog or os.path.basename(sys.argv[0] or node_class.__name__)
+    argv = sys.argv if args is None else args
+    try:
+        rclpy.init(args=argv)
+    except Exception as error:      # malformed --ros-args: rcl's message, one line
+        print(f'{prog}: error: {" ".join(str(error).split())}', file=sys.stderr)
+        return EXIT_BAD_INPUT
+    node = None
+    status = 0
+    try:
+        try:
+            node = node_class()
+        except PantoInputError as error:
+            print(f'{prog}: error: {error}', file=sys.stderr)
+            return EXIT_BAD_INPUT
+        executor = make_executor(os.environ.get('PANTO_EXECUTOR', 'events'), rclpy.get_default_context())
+        executor.add_node(node)
+        while rclpy.ok() and not getattr(node, 'done', False):
+            executor.spin_once(timeout_sec=0.05)
+        status = getattr(node, 'exit_code', 0)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        status = getattr(node, 'exit_code', 0) if node is not None else 0
+    finally:
+        if node is not None:
+            try:
+                node.finish()
+            except Exception as error:   # a summary must never turn a clean stop into a traceback
+                print(f'{prog}: error while finishing: {error}', file=sys.stderr)
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return status

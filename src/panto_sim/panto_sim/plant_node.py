@@ -1,0 +1,337 @@
+"""The plant node: owns simulated time, publishes /clock and the plant outputs, takes the actuator force.
+
+Lock-step protocol (``mode: lockstep``, the reference mode; m = ``control_period_steps``):
+
+1. Start: wait until the graph is complete (a subscriber on ``plant/pantograph_state``,
+   ``sensors/displacement`` and ``estimator/state``, a publisher of ``controller/actuator_force``
+   and two subscribers of it: the plant and the estimator), then ``startup_settle_s`` more.
+2. Publish step k: ``/clock`` = t_k first, then pantograph state, contact force, collector
+   acceleration, contact point, support uplift and applied force, all stamped t_k = k * dt_ns.
+3. If k is a control instant (k % m == 0) wait for the ``controller/actuator_force`` stamped
+   exactly t_k; otherwise go on with the held command. Forces with other stamps are counted
+   (``late_commands`` / ``unexpected_commands``) and dropped; a non-finite force is refused
+   (``nonfinite_commands``) and replaced by the fallback 0 N at once.
+4. No answer within ``actuator_timeout_s`` (wall clock): apply 0 N, count ``actuator_timeouts``, log
+   it and go on; or stop with exit status 1 when ``stop_on_timeout``.
+5. Step the plant m times with the command (through the optional actuator model), publishing every
+   step, and wait again. After the last step (the line end, ``distance_m`` or ``duration_s``) the
+   node waits for the final answer, prints one JSON line of statistics on stdout and exits 0.
+
+``mode: paced``: the plant steps on the wall clock at ``real_time_factor`` and uses the latest force
+received; a control instant whose force has not arrived when the step is due is a late command.
+A numerical blow-up (PlantDivergedError) ends the run with one error line and exit status 1.
+"""
+import dataclasses
+import json
+import math
+import sys
+import time
+
+import numpy as np
+from rclpy.node import Node
+
+from panto_msgs_py import convert, topics
+from panto_msgs_py.node_support import (EXIT_FAILURE, Diagnostics, ScenarioParameters, check_dt_ns,
+                                        default_use_sim_time, run_node, steady_clock)
+from panto_msgs_py.param_schema import declare_from_dataclass, param_field
+
+GRAPH = ((topics.PANTOGRAPH_STATE, 'sub', 1), (topics.DISPLACEMENT, 'sub', 1), (topics.ESTIMATOR_STATE, 'sub', 1),
+         (topics.ACTUATOR_FORCE, 'pub', 1), (topics.ACTUATOR_FORCE, 'sub', 2))
+FALLBACK_FORCE_N = 0.0
+
+
+@dataclasses.dataclass(frozen=True)
+class PlantParameters(ScenarioParameters):
+    """Parameters of the ``plant`` node."""
+
+    mode: str = param_field('lockstep', 'lockstep: wait for the force of every control step; paced: wall clock',
+                            choices=('lockstep', 'paced'), read_only=True)
+    real_time_factor: float = param_field(1.0, 'paced mode: simulated seconds per wall-clock second', '', 0.001,
+                                          100.0, read_only=True)
+    distance_m: float = param_field(0.0, 'stop after this distance travelled; 0 = the whole line', 'm', 0.0, 1e6,
+                                    read_only=True)
+    duration_s: float = param_field(0.0, 'stop after this simulated time; 0 = no limit', 's', 0.0, 1e6,
+                                    read_only=True)
+    actuator_timeout_s: float = param_field(2.0, 'lockstep: wall-clock wait for the force before the 0 N fallback',
+                                            's', 0.001, 3600.0, read_only=True)
+    stop_on_timeout: bool = param_field(False, 'lockstep: stop (exit 1) instead of applying the fallback',
+                                        read_only=True)
+    actuator_model: str = param_field('none', 'actuator between command and applied force',
+                                      choices=('none', 'delay', 'lag'), read_only=True)
+    actuator_delay_steps: int = param_field(0, 'actuator_model delay: pure delay in plant steps', '', 0, 100000,
+                                            read_only=True)
+    actuator_time_constant: float = param_field(0.01, 'actuator_model lag: first-order time constant', 's', 0.0,
+                                                10.0, read_only=True, low_open=True)
+    wait_for_graph: bool = param_field(True, 'lockstep: wait for sensors, estimator and controller before step 0',
+                                       read_only=True)
+    graph_timeout_s: float = param_field(60.0, 'give up (exit 1) when the graph is still incomplete after this',
+                                         's', 0.1, 3600.0, read_only=True)
+    startup_settle_s: float = param_field(0.5, 'extra wall-clock wait after the graph is complete (DDS matching)',
+                                          's', 0.0, 60.0, read_only=True)
+    analysis_spans: int = param_field(2, 'spans of the EN 50318 analysis section, centred on the line', '', 1, 400,
+                                      read_only=True)
+
+
+def _force_z(msg):
+    return convert.wrench_z(msg)
+
+
+class PlantNode(Node):
+    """The plant core behind topics; see the module docstring for the protocol."""
+
+    def __init__(self, **node_options):
+        super().__init__('plant', **node_options)
+        self.params = p = declare_from_dataclass(self, PlantParameters)
+        default_use_sim_time(self)
+        self.dt_ns = check_dt_ns(p)
+        from panto_sim.closed_loop import ActuatorStage
+        self.plant = plant = p.build_plant()
+        self.actuator = ActuatorStage(p.actuator_model, plant.dt, p.actuator_delay_steps, p.actuator_time_constant)
+        self.m = p.control_period_steps
+        last = plant.total_steps
+        if p.distance_m > 0.0:
+            last = min(last, int(math.floor(p.distance_m / (plant.speed * plant.dt) + 1e-9)))
+        if p.duration_s > 0.0:
+            last = min(last, int(math.floor(p.duration_s / plant.dt + 1e-9)))
+        if last < 1:
+            from panto_msgs_py.errors import PantoInputError
+            raise PantoInputError(f'distance_m={p.distance_m!r} m / duration_s={p.duration_s!r} s is less than one step')
+        self.last_step = last
+        self.names = topics.joint_names(plant.n_masses)
+        self.support_names = topics.support_names(len(plant.support_positions_m))
+        self.position = np.zeros(last + 1)
+        self.contact_force = np.zeros(last + 1)
+        self.uplift_max = np.full(len(plant.support_positions_m), -np.inf)
+        self.fallback_steps = []
+
+        self.diag = Diagnostics(self, ('actuator_timeouts', 'late_commands', 'unexpected_commands',
+                                       'nonfinite_commands', 'malformed_commands'))
+        qos = topics.TOPICS
+        self._pub = {}
+        for name in (topics.CLOCK, topics.PANTOGRAPH_STATE, topics.CONTACT_FORCE, topics.COLLECTOR_ACCELERATION,
+                     topics.CONTACT_POINT, topics.SUPPORT_UPLIFT, topics.APPLIED_FORCE):
+            spec = qos[name]
+            self._pub[name] = self.create_publisher(spec.msg_class(), name, spec.qos_profile())
+        spec = qos[topics.ACTUATOR_FORCE]
+        self.create_subscription(spec.msg_class(), topics.ACTUATOR_FORCE, self._on_force, spec.qos_profile())
+
+        self.state = plant.initial_state()
+        self.outputs = plant.initial_outputs(self.state)
+        self.command_N = 0.0
+        self.awaiting = None                 # control step whose force is awaited (lockstep)
+        self.wait_started = 0.0
+        self.latest_force = (None, 0.0)      # (t_ns, force) of the newest force received (paced)
+        self.done = False
+        self.exit_code = 0
+        self.error = None
+        self.started_wall = None
+        self.finished_wall = None
+        self.phase = 'graph' if (p.mode == 'lockstep' and p.wait_for_graph) else 'settle'
+        self.phase_started = time.monotonic()
+        period = 0.01 if p.mode == 'lockstep' else max(0.001, min(0.01, p.dt * self.m / p.real_time_factor))
+        self._timer = self.create_timer(period, self._tick, clock=steady_clock())
+        self.get_logger().info(
+            f'{p.line}, {p.pantograph}, {p.speed:g} km/h, {p.spans} spans, dt {p.dt:g} s, control every {self.m} '
+            f'step(s), mode {p.mode}; {last} steps ({last * plant.speed * plant.dt:.1f} m)')
+
+    # ------------------------------------------------------------------------------ scheduling
+    def graph_missing(self):
+        """The first missing endpoint of the lock-step graph, or None when it is complete."""
+        for name, kind, needed in GRAPH:
+            count = self.count_subscribers(name) if kind == 'sub' else self.count_publishers(name)
+            if count < needed:
+                return f'{"subscriber" if kind == "sub" else "publisher"} on {name} ({count}/{needed})'
+        return None
+
+    def _tick(self):
+        if self.done:
+            return
+        now = time.monotonic()
+        if self.phase == 'graph':
+            missing = self.graph_missing()
+            if missing is None:
+                self.phase, self.phase_started = 'settle', now
+            elif now - self.phase_started > self.params.graph_timeout_s:
+                self._fail(f'the graph is incomplete after graph_timeout_s={self.params.graph_timeout_s:g} s: '
+                           f'no {missing}')
+            return
+        if self.phase == 'settle':
+            if now - self.phase_started >= self.params.startup_settle_s:
+                self.phase = 'run'
+                self.started_wall = now
+                self._publish(self.outputs)
+                self._after_publish()
+            return
+        if self.params.mode == 'paced':
+            self._paced(now)
+        elif self.awaiting is not None and now - self.wait_started > self.params.actuator_timeout_s:
+            t_s = self.awaiting * self.plant.dt
+            if self.params.stop_on_timeout:
+                self.diag.count('actuator_timeouts')
+                self._fail(f'no actuator force for step {self.awaiting} (t = {t_s:.6f} s) within '
+                           f'actuator_timeout_s={self.params.actuator_timeout_s:g} s: stopping (stop_on_timeout)')
+                return
+            self.fallback_steps.append(self.awaiting)
+            self.diag.count('actuator_timeouts', f'no actuator force for step {self.awaiting} (t = {t_s:.6f} s) '
+                                                 f'within {self.params.actuator_timeout_s:g} s: applying the fallback '
+                                                 f'{FALLBACK_FORCE_N:g} N', log_every=1)
+            self._advance(FALLBACK_FORCE_N)
+
+    def _after_publish(self):
+        """Lock-step: wait at a control instant (and after the last step, for its answer)."""
+        k = self.outputs.step
+        if self.params.mode != 'lockstep':
+            return
+        if k % self.m == 0:
+            self.awaiting, self.wait_started = k, time.monotonic()
+        elif k >= self.last_step:
+            self._finish_run()
+        else:                   # cannot happen: _advance always stops at a control instant or the end
+            self._advance(self.command_N)
+
+    def _on_force(self, msg):
+        try:
+            t_ns, force = _force_z(msg)
+        except Exception as error:            # noqa: BLE001 (a malformed message must never crash the node)
+            self.diag.count('malformed_commands', f'{topics.ACTUATOR_FORCE}: {error}')
+            return
+        if self.params.mode == 'paced':
+            if not math.isfinite(force):
+                self.diag.count('nonfinite_commands', f'{topics.ACTUATOR_FORCE}: force {force!r} at t = {t_ns} ns '
+                                                      'refused')
+                return
+            if self.latest_force[0] is None or t_ns > self.latest_force[0]:
+                self.latest_force = (t_ns, force)
+            return
+        if self.awaiting is None or self.done:
+            self.diag.count('late_commands', f'force stamped {t_ns} ns arrived while no step was waiting')
+            return
+        expected = self.awaiting * self.dt_ns
+        if t_ns < expected:
+            self.diag.count('late_commands', f'force stamped {t_ns} ns arrived after step {self.awaiting} '
+                                             f'(t = {expected} ns) was already waiting: dropped')
+            return
+        if t_ns > expected:
+            self.diag.count('unexpected_commands', f'force stamped {t_ns} ns while waiting for {expected} ns: dropped')
+            return
+        if not math.isfinite(force):
+            self.diag.count('nonfinite_commands', f'force {force!r} N for step {self.awaiting} refused: applying '
+                                                  f'the fallback {FALLBACK_FORCE_N:g} N', log_every=1)
+            self.fallback_steps.append(self.awaiting)
+            force = FALLBACK_FORCE_N
+        self._advance(force)
+
+    def _advance(self, force):
+        """Lock-step: the force for the awaited control step is known; run the next m steps."""
+        self.awaiting = None
+        if self.outputs.step >= self.last_step:
+            self._finish_run()
+            return
+        self.command_N = float(force)
+        for _ in range(self.m):
+            if not self._step_once():
+                return
+            if self.outputs.step >= self.last_step:
+                break
+        self._after_publish()
+
+    def _paced(self, now):
+        due = int((now - self.started_wall) * self.params.real_time_factor / self.plant.dt)
+        while not self.done and self.outputs.step < min(due, self.last_step):
+            k = self.outputs.step
+            if k % self.m == 0:
+                t_ns, force = self.latest_force
+                if t_ns is None or t_ns < k * self.dt_ns:
+                    self.diag.count('late_commands', f'paced: no force for step {k} when it was due; using the '
+                                                     'latest one', log_every=1000)
+                if t_ns is not None:
+                    self.command_N = force
+            if not self._step_once():
+                return
+        if self.outputs.step >= self.last_step:
+            self._finish_run()
+
+    def _step_once(self):
+        from panto_sim.plant import PlantDivergedError
+        applied = self.actuator.apply(self.command_N)
+        try:
+            self.state, outputs = self.plant.step(self.state, applied)
+        except PlantDivergedError as error:
+            k = self.outputs.step + 1
+            self._fail(f'the plant diverged at step {k} (t = {k * self.plant.dt:.6f} s): {error}')
+            return False
+        self.outputs = outputs
+        self._publish(outputs)
+        return True
+
+    def _publish(self, out):
+        k = out.step
+        stamp = convert.stamp_from_ns(k * self.dt_ns)
+        pub = self._pub
+        pub[topics.CLOCK].publish(convert.clock_msg(stamp))
+        pub[topics.PANTOGRAPH_STATE].publish(convert.joint_state_from_arrays(
+            stamp, self.names, out.pantograph_displacement_m, out.pantograph_velocity_m_per_s))
+        pub[topics.CONTACT_FORCE].publish(convert.wrench_z_msg(stamp, topics.COLLECTOR_FRAME, out.contact_force_N))
+        pub[topics.COLLECTOR_ACCELERATION].publish(
+            convert.accel_z_msg(stamp, topics.COLLECTOR_FRAME, out.collector_acceleration_m_per_s2))
+        pub[topics.CONTACT_POINT].publish(convert.point_msg(stamp, topics.TRACK_FRAME, out.position_m,
+                                                            z=out.wire_height_m))
+        pub[topics.SUPPORT_UPLIFT].publish(convert.joint_state_from_arrays(stamp, self.support_names,
+                                                                           out.support_uplift_m))
+        pub[topics.APPLIED_FORCE].publish(convert.wrench_z_msg(stamp, topics.ACTUATOR_FRAME, out.applied_force_N))
+        self.position[k] = out.position_m
+        self.contact_force[k] = out.contact_force_N
+        np.maximum(self.uplift_max, out.support_uplift_m, out=self.uplift_max)
+
+    # ----------------------------------------------------------------------------------- ending
+    def _fail(self, line):
+        self.error = line
+        print(f'plant: error: {line}', file=sys.stderr, flush=True)
+        self.exit_code = EXIT_FAILURE
+        self._finish_run()
+
+    def _finish_run(self):
+        if not self.done:
+            self.done = True
+            self.finished_wall = time.monotonic()
+
+    def statistics(self):
+        """EN 50318 statistics over the analysis section (clipped to the distance run), or None."""
+        from panto_sim.metrics import central_section, en50318_statistics
+        k = self.outputs.step
+        section = central_section(self.plant.line_length_m, self.plant.line.span_m, self.params.analysis_spans)
+        section = (section[0], min(section[1], self.position[k]))
+        inside = (self.position[:k + 1] >= section[0]) & (self.position[:k + 1] <= section[1])
+        if inside.sum() < 10:
+            return None, section
+        return en50318_statistics(self.position[:k + 1], self.contact_force[:k + 1], self.uplift_max[None, :],
+                                  self.plant.support_positions_m, 1.0 / self.plant.dt, section), section
+
+    def summary(self):
+        stats, section = self.statistics() if self.outputs.step > 0 else (None, None)
+        wall = ((self.finished_wall or time.monotonic()) - self.started_wall) if self.started_wall else 0.0
+        sim = self.outputs.step * self.plant.dt
+        p = self.params
+        return {
+            'statistics': stats, 'analysis_section_m': list(section) if section else None,
+            'steps': self.outputs.step, 'requested_steps': self.last_step, 'sim_time_s': sim, 'wall_s': wall,
+            'real_time_factor': sim / wall if wall > 0 else None, 'mode': p.mode, 'line': p.line,
+            'pantograph': p.pantograph, 'speed_kmh': p.speed, 'spans': p.spans, 'dt_s': p.dt,
+            'control_period_steps': p.control_period_steps, 'control': p.control, 'threshold': p.threshold,
+            'seed': p.seed, 'diagnostics': dict(self.diag.counts), 'fallback_steps': self.fallback_steps[:50],
+            'error': self.error, 'exit_code': self.exit_code,
+        }
+
+    def finish(self):
+        """At exit: the JSON line of statistics on stdout, the diagnostics summary in the log."""
+        self.diag.publish()
+        print(json.dumps(self.summary()), flush=True)
+        self.get_logger().info(f'finished at step {self.outputs.step}/{self.last_step}; {self.diag.summary()}')
+
+
+def main(args=None):
+    sys.exit(run_node(PlantNode, args, prog='plant'))
+
+
+if __name__ == '__main__':
+    main()

@@ -1,0 +1,82 @@
+"""The sensors node: noisy displacements of every mass at each control instant (SensorStage).
+
+On each ``plant/pantograph_state`` stamped at a control instant t_k (k % control_period_steps == 0)
+it draws y_k = x_k + v_k from the run's seeded generator (``sensor_rng(seed)``, the same stream as
+:class:`panto_sim.closed_loop.SensorStage`) and publishes ``sensors/displacement`` stamped t_k.
+States at other steps are ignored; malformed, non-finite, wrong-size or repeated (stamp not newer)
+states are dropped and counted, so the generator never draws out of turn.
+"""
+import dataclasses
+import sys
+
+from rclpy.node import Node
+
+from panto_msgs_py import convert, topics
+from panto_msgs_py.node_support import Diagnostics, ScenarioParameters, check_dt_ns, default_use_sim_time, run_node
+from panto_msgs_py.param_schema import declare_from_dataclass, param_field
+
+
+# Defaults come from LoopSettings, so the node and run_closed_loop can never drift apart.
+from panto_sim.closed_loop import LoopSettings as _LoopSettings  # noqa: E402
+_LOOP = {f.name: f.default for f in dataclasses.fields(_LoopSettings)}
+
+
+@dataclasses.dataclass(frozen=True)
+class SensorParameters(ScenarioParameters):
+    """Parameters of the ``sensors`` node."""
+
+    sensor_noise_std: float = param_field(_LOOP['sensor_noise_std_m'], 'standard deviation of each displacement sensor', 'm', 0.0, 1.0,
+                                          read_only=True)
+
+
+class SensorNode(Node):
+    def __init__(self, **node_options):
+        super().__init__('sensors', **node_options)
+        self.params = p = declare_from_dataclass(self, SensorParameters)
+        default_use_sim_time(self)
+        from panto_sim.closed_loop import LoopSettings, SensorStage
+        self.dt_ns = check_dt_ns(p)
+        self.control_dt_ns = self.dt_ns * p.control_period_steps
+        pantograph = p.load_pantograph()
+        settings = LoopSettings(catenary_stiffness_N_per_m=1.0, control=False, seed=p.seed,
+                                control_period_steps=p.control_period_steps, sensor_noise_std_m=p.sensor_noise_std)
+        self.stage = SensorStage(settings, pantograph.mass_count)
+        self.names = topics.joint_names(pantograph.mass_count)
+        self.last_ns = None
+        self.measured = 0
+        self.diag = Diagnostics(self, ('malformed_states', 'out_of_order_states'))
+        spec = topics.TOPICS[topics.DISPLACEMENT]
+        self._pub = self.create_publisher(spec.msg_class(), topics.DISPLACEMENT, spec.qos_profile())
+        spec = topics.TOPICS[topics.PANTOGRAPH_STATE]
+        self.create_subscription(spec.msg_class(), topics.PANTOGRAPH_STATE, self._on_state, spec.qos_profile())
+
+    def _on_state(self, msg):
+        try:
+            reason = convert.check_joint_state(msg, topics.PANTOGRAPH_STATE, expected_names=self.names)
+            t_ns = convert.ns_from_stamp(msg.header.stamp)
+        except Exception as error:            # noqa: BLE001
+            reason = f'{topics.PANTOGRAPH_STATE}: {error}'
+        if reason:
+            self.diag.count('malformed_states', reason)
+            return
+        if t_ns % self.control_dt_ns:
+            return                            # not a control instant
+        if self.last_ns is not None and t_ns <= self.last_ns:
+            self.diag.count('out_of_order_states', f'state stamped {t_ns} ns is not newer than {self.last_ns} ns')
+            return
+        self.last_ns = t_ns
+        y = self.stage.measure(convert.arrays_from_joint_state(msg)[2])
+        self._pub.publish(convert.joint_state_from_arrays(msg.header.stamp, self.names, y))
+        self.measured += 1
+
+    def finish(self):
+        self.diag.publish()
+        self.get_logger().info(f'{self.measured} measurements; {self.diag.summary()}')
+
+
+def main(args=None):
+    sys.exit(run_node(SensorNode, args, prog='sensors'))
+
+
+if __name__ == '__main__':
+    main()

@@ -1,0 +1,91 @@
+"""Helpers for the node-graph tests: build nodes in an explicit Context, observe topics, spin to a condition."""
+import os
+
+import numpy as np
+import rclpy
+from rclpy.parameter import Parameter
+
+from panto_msgs_py import convert, topics
+from panto_msgs_py.node_support import make_executor, spin_until
+
+SCENARIO = {'line': 'beijing_tianjin', 'speed': 300.0, 'spans': 4, 'pantograph': 'dsa380', 'seed': 7}
+
+
+def overrides(values):
+    return [Parameter(name, value=value) for name, value in values.items()]
+
+
+class Observer:
+    """Subscribes to the loop topics and keeps {t_ns: value} per topic."""
+
+    def __init__(self, context):
+        self.node = rclpy.create_node('observer', context=context)
+        self.data = {name: {} for name in (topics.CONTACT_FORCE, topics.PANTOGRAPH_STATE, topics.ESTIMATOR_STATE,
+                                           topics.ACTUATOR_FORCE, topics.DISPLACEMENT, topics.APPLIED_FORCE)}
+        self.diagnostics = {}
+        for name in self.data:
+            spec = topics.TOPICS[name]
+            self.node.create_subscription(spec.msg_class(), name, lambda msg, n=name: self._on(n, msg),
+                                          spec.qos_profile())
+        spec = topics.TOPICS[topics.DIAGNOSTICS]
+        self.node.create_subscription(spec.msg_class(), topics.DIAGNOSTICS, self._on_diag, spec.qos_profile())
+
+    def _on(self, name, msg):
+        t = convert.ns_from_stamp(msg.header.stamp)
+        if hasattr(msg, 'wrench'):
+            value = msg.wrench.force.z
+        elif len(msg.velocity):
+            value = np.concatenate([np.asarray(msg.position), np.asarray(msg.velocity)])
+        else:
+            value = np.asarray(msg.position)
+        self.data[name][t] = value
+
+    def _on_diag(self, msg):
+        self.diagnostics.update(convert.counts_from_diagnostic_array(msg))
+
+    def series(self, name, dt_ns, steps):
+        return np.array([self.data[name][k * dt_ns] for k in range(steps)])
+
+
+class Graph:
+    """The four nodes (and an observer) in one process on one executor."""
+
+    def __init__(self, params, node_params=None, executor='single', nodes=('plant', 'sensors', 'estimator',
+                                                                             'controller')):
+        from panto_controller.controller_node import ControllerNode
+        from panto_estimator.estimator_node import EstimatorNode
+        from panto_sim.plant_node import PlantNode
+        from panto_sim.sensor_node import SensorNode
+        classes = {'plant': PlantNode, 'sensors': SensorNode, 'estimator': EstimatorNode,
+                   'controller': ControllerNode}
+        node_params = node_params or {}
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context, domain_id=int(os.environ.get('ROS_DOMAIN_ID', '41')))
+        self.executor = make_executor(executor, self.context)
+        self.observer = Observer(self.context)
+        self.executor.add_node(self.observer.node)
+        self.nodes = {}
+        for name in nodes:
+            values = dict(params)
+            values.update(node_params.get(name, {}))
+            if name == 'plant':
+                values.setdefault('startup_settle_s', 0.0)
+            self.nodes[name] = classes[name](context=self.context, parameter_overrides=overrides(values))
+            self.executor.add_node(self.nodes[name])
+
+    @property
+    def plant(self):
+        return self.nodes['plant']
+
+    def run(self, timeout_s=120.0):
+        return spin_until(self.executor, lambda: self.plant.done, timeout_s)
+
+    def spin(self, condition, timeout_s):
+        return spin_until(self.executor, condition, timeout_s)
+
+    def close(self):
+        for node in list(self.nodes.values()) + [self.observer.node]:
+            self.executor.remove_node(node)
+            node.destroy_node()
+        self.executor.shutdown()
+        rclpy.try_shutdown(context=self.context)
