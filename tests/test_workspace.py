@@ -33,6 +33,7 @@ def test_colcon_build_installs_executables_under_lib(tmp_path):
     assert colcon, 'colcon is installed in the venv by scripts/setup.sh'
     workspace = tmp_path / 'ws'
     shutil.copytree(REPO / 'src', workspace / 'src', ignore=shutil.ignore_patterns('*.egg-info', '__pycache__'))
+    shutil.copytree(REPO / 'config', workspace / 'config')
     completed = subprocess.run([colcon, 'build', '--base-paths', 'src'], cwd=workspace, capture_output=True,
                                text=True, timeout=300, env={**os.environ, 'COLCON_LOG_PATH': str(tmp_path / 'log')})
     assert completed.returncode == 0, completed.stdout + completed.stderr
@@ -41,3 +42,7 @@ def test_colcon_build_installs_executables_under_lib(tmp_path):
             executable = workspace / 'install' / package / 'lib' / package / name
             assert executable.is_file() and os.access(executable, os.X_OK), executable
     assert (workspace / 'install' / 'panto_sim' / 'share' / 'ament_index' / 'resource_index' / 'packages' / 'panto_sim').is_file()
+    # config/ ships with panto_msgs_py, where panto_msgs_py.config.config_dir() finds it on an install.
+    share = workspace / 'install' / 'panto_msgs_py' / 'share' / 'panto_msgs_py' / 'config'
+    assert (share / 'lines' / 'beijing_tianjin.yaml').is_file()
+    assert (share / 'pantographs' / 'dsa380.yaml').is_file()

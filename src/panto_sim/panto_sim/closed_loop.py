@@ -37,7 +37,14 @@ class LoopSettings:
     threshold: bool = False
     thresholds_N: tuple = ()                 # (u_s, u_h, u_l) of Eq. (25)
     u_max_N: float = 100.0
-    washout_cutoff_Hz: float = 0.15
+    # 0.3 Hz: a third of a decade below the 1.6-2.1 Hz span passing of 280-360 km/h on 48 m spans,
+    # fast enough that the start transient is gone by the analysis section, so the section's mean
+    # force stays within 1 N of the passive one (0.15 Hz leaves -1.8 N at 280 km/h).
+    washout_cutoff_Hz: float = 0.3
+    # The displacement washout alone leaves mean(u) at -1.5 to -3.7 N over a 12-span run (the collector's
+    # mean height drifts slowly along the line), and the mean contact force is F_l + mean(u). A second,
+    # slower washout on the force itself removes what is left: u <- u - LP(u), cutoff below.
+    force_washout_cutoff_Hz: float = 0.1
     control_period_steps: int = 1
     seed: int = DEFAULT_SEED
     sensor_noise_std_m: float = 0.01         # sigma of each displacement sensor; R = sigma^2 (Sec. IV-A)
@@ -108,6 +115,8 @@ class ControllerStage:
                                                washout_cutoff_Hz=settings.washout_cutoff_Hz) if settings.control else None
         self.threshold = ThresholdActuation(*settings.thresholds_N) if settings.control and settings.threshold else None
         self._state = None
+        self._force_bias = 0.0
+        self._force_blend = 1.0 - math.exp(-2.0 * math.pi * settings.force_washout_cutoff_Hz * control_dt_s)
         self.last_unprocessed_N = 0.0
 
     def command(self, estimate):
@@ -116,6 +125,10 @@ class ControllerStage:
         if self._state is None:
             self._state = self.feedback.initial_state(estimate)
         force, self._state = self.feedback.step(self._state, estimate, self.dt)
+        # Force washout (strictly causal, exact ZOH low-pass of u): zero-mean u keeps the mean force F_l.
+        corrected = force - self._force_bias
+        self._force_bias += self._force_blend * (force - self._force_bias)
+        force = min(max(corrected, -self.settings.u_max_N), self.settings.u_max_N)
         self.last_unprocessed_N = force
         return self.threshold.apply(force) if self.threshold is not None else force
 
@@ -199,10 +212,14 @@ def default_catenary_stiffness(plant):
     return float(fit_catenary_stiffness(plant).mean_stiffness)
 
 
-def run_closed_loop(plant, settings, **simulate_options):
-    """Run the plant closed by the composed loop; returns the RunResult (with estimates)."""
+def run_closed_loop(plant, settings, model_pantograph=None, **simulate_options):
+    """Run the plant closed by the composed loop; returns the RunResult (with estimates).
+
+    ``model_pantograph``: the pantograph the estimator believes in (default: the plant's own);
+    the perturbation experiments run a perturbed plant under the nominal estimator and gain.
+    """
     from panto_sim.offline import simulate
-    loop = ControlLoop(settings, plant.pantograph, plant.uplift_force_N, plant.dt)
+    loop = ControlLoop(settings, model_pantograph or plant.pantograph, plant.uplift_force_N, plant.dt)
     result = simulate(plant, control_loop=loop, **simulate_options)
     result.loop = loop
     return result

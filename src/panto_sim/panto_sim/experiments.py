@@ -1,0 +1,316 @@
+"""``panto experiment paper``: Zhang et al. 2019, Section IV, reproduced offline.
+
+Plant + sensors + estimator + controller composed directly (panto_sim.closed_loop), on the
+Beijing-Tianjin line with the DSA380. Every controlled run is repeated over several sensor-noise
+seeds and reported as mean and spread, so that a point or two is not mistaken for a result; the
+passive runs do not depend on the seed (the plant is deterministic and u = 0).
+"""
+import dataclasses
+import json
+import pathlib
+import time
+
+import numpy as np
+import scipy.signal
+
+from panto_sim.closed_loop import rms, run_closed_loop
+from panto_sim.metrics import contact_force_statistics, lowpass, std_reduction_percent
+from panto_sim.scenario import ControllerDesignOptions, build_loop_settings, build_plant
+
+PAPER = {
+    'speeds': {'280': {'contact_force_std_reduction_percent': 29.55, 'collector_acceleration_std_reduction_percent': 23.20},
+               '320': {'contact_force_std_reduction_percent': 25.26, 'collector_acceleration_std_reduction_percent': 15.20},
+               '360': {'contact_force_std_reduction_percent': 20.86, 'collector_acceleration_std_reduction_percent': 12.60}},
+    'estimator_rmse_360': [0.0006, 0.0006, 0.0006, 0.0186, 0.0346, 0.0268],
+    'dominant_frequency_Hz': 2.0,
+    'threshold_280': {'contact_force_std_reduction_percent': 24.46, 'longest_interval_s': 0.321},
+    'perturbation_280': {'dsa380_case1': 20.35, 'dsa380_case2': 18.37},
+    'unevenness_280': [29.13, 24.17, 16.94],
+}
+# The paper gives no amplitude or wavelength for Fig. 15; we take a 10 m wavelength (7.8 Hz at
+# 280 km/h, inside the 20 Hz band) and amplitudes of 2, 5 and 10 mm (Eq. 26), a documented choice.
+UNEVENNESS_SETTINGS = ((0.002, 10.0), (0.005, 10.0), (0.010, 10.0))
+SPEEDS = (280.0, 320.0, 360.0)
+
+
+def _section_mask(result):
+    return (result.position_m >= result.section_m[0]) & (result.position_m <= result.section_m[1])
+
+
+def acceleration_std(result):
+    """sigma of the collector acceleration (0-20 Hz, as the force) over the analysis section."""
+    filtered = lowpass(result.collector_acceleration_m_per_s2, 1.0 / result.dt_s)
+    return float(filtered[_section_mask(result)].std())
+
+
+ESTIMATOR_RMSE_ORDER = ('x1_m', 'x2_m', 'x3_m', 'x1_dot_m_per_s', 'x2_dot_m_per_s', 'x3_dot_m_per_s')
+
+
+def estimator_rmse(result):
+    """RMSE over the analysis section in the paper's order (Sec. IV-A): x1, x2, x3, x1', x2', x3'."""
+    mask = _section_mask(result)
+    displacement = result.estimated_state[mask][:, 0::2] - result.pantograph_displacement_m[mask]
+    velocity = result.estimated_state[mask][:, 1::2] - result.pantograph_velocity_m_per_s[mask]
+    return np.sqrt(np.mean(np.column_stack([displacement, velocity]) ** 2, axis=0))
+
+
+def dominant_frequency(result):
+    """Peak of the Welch spectrum of the commanded force over the analysis section, Hz."""
+    force = result.commanded_force_N[_section_mask(result)]
+    frequencies, power = scipy.signal.welch(force - force.mean(), fs=1.0 / result.dt_s, nperseg=min(len(force), 4096))
+    return float(frequencies[1:][np.argmax(power[1:])]), frequencies, power
+
+
+def long_window_mean(result, span_m):
+    """Mean contact force between the end spans (all but the first and last span).
+
+    The paper's "the mean value remains unchanged" is a long-run property: over the two-span
+    analysis section (about 1 s at 360 km/h) the mean of a force whose control part has its
+    energy near 2 Hz still moves by +/-2 N from run to run; over the long window it does not.
+    """
+    mask = (result.position_m >= span_m) & (result.position_m <= result.position_m[-1] - 0.5 * span_m)
+    return float(result.contact_force_N[mask].mean())
+
+
+def compare(passive, active, span_m=48.0):
+    """The paper's figures of merit of one controlled run against its passive twin."""
+    p = contact_force_statistics(passive.position_m, passive.contact_force_N, 1.0 / passive.dt_s, passive.section_m)
+    a = contact_force_statistics(active.position_m, active.contact_force_N, 1.0 / active.dt_s, active.section_m)
+    mask = _section_mask(active)
+    return {
+        'contact_force_std_reduction_percent': std_reduction_percent(p['std_N'], a['std_N']),
+        'collector_acceleration_std_reduction_percent': std_reduction_percent(acceleration_std(passive), acceleration_std(active)),
+        'mean_force_change_N': long_window_mean(active, span_m) - long_window_mean(passive, span_m),
+        'section_mean_force_change_N': a['mean_force_N'] - p['mean_force_N'],
+        'passive_std_N': p['std_N'], 'active_std_N': a['std_N'],
+        'passive_mean_N': p['mean_force_N'], 'active_mean_N': a['mean_force_N'],
+        'passive_max_N': p['actual_max_N'], 'active_max_N': a['actual_max_N'],
+        'passive_min_N': p['actual_min_N'], 'active_min_N': a['actual_min_N'],
+        'control_force_rms_N': rms(active.commanded_force_N[mask]),
+    }
+
+
+def _aggregate(entries):
+    """Mean and sample spread over seeds of every numeric key (lists element-wise)."""
+    summary = {}
+    for key in entries[0]:
+        values = np.array([entry[key] for entry in entries], dtype=float)
+        mean = values.mean(axis=0)
+        spread = values.std(axis=0, ddof=1) if len(values) > 1 else np.zeros_like(mean)
+        summary[key] = mean.tolist() if np.ndim(mean) else float(mean)
+        summary[key + '_spread'] = spread.tolist() if np.ndim(spread) else float(spread)
+    return summary
+
+
+@dataclasses.dataclass
+class ExperimentOptions:
+    spans: int = 12
+    seeds: int = 3
+    out_dir: pathlib.Path = pathlib.Path('runs') / 'experiment_paper'
+    design: ControllerDesignOptions = ControllerDesignOptions()
+    figures: bool = True
+    progress: bool = True
+
+
+def run_paper_experiments(options=ExperimentOptions()):
+    started = time.perf_counter()
+    seeds = list(range(options.seeds))
+    report = {'seeds': seeds, 'spans': options.spans, 'design': dataclasses.asdict(options.design),
+              'estimator_rmse_order': list(ESTIMATOR_RMSE_ORDER), 'paper': PAPER}
+    figures = {}
+
+    def log(text):
+        if options.progress:
+            import sys
+            print(f'[{time.perf_counter() - started:6.1f} s] {text}', file=sys.stderr, flush=True)
+
+    nominal_settings = None
+    for speed in SPEEDS:
+        plant = build_plant(speed_kmh=speed, spans=options.spans)
+        if nominal_settings is None:
+            nominal_settings = build_loop_settings(plant, control=True, seed=0, options=options.design)
+            report['gain'] = {'K': list(nominal_settings.K), 'gamma': nominal_settings.gamma,
+                              'catenary_stiffness_N_per_m': nominal_settings.catenary_stiffness_N_per_m}
+        passive = run_closed_loop(plant, nominal_settings.replace(control=False))
+        log(f'{speed:g} km/h passive: sigma = {passive.statistics()["std_N"]:.2f} N')
+        entries = []
+        for seed in seeds:
+            active = run_closed_loop(plant, nominal_settings.replace(seed=seed))
+            entry = compare(passive, active)
+            entry['estimator_rmse'] = estimator_rmse(active).tolist()
+            entry['dominant_frequency_Hz'] = dominant_frequency(active)[0]
+            entries.append(entry)
+            if seed == 0:
+                figures[speed] = (passive, active)
+            if speed == 280.0:
+                from panto_controller.actuation import count_actions, derive_thresholds
+                thresholds = derive_thresholds(active.commanded_force_N[1:])
+                thresholded = run_closed_loop(plant, nominal_settings.replace(seed=seed, threshold=True,
+                                                                               thresholds_N=thresholds))
+                t_entry = compare(passive, thresholded)
+                actions, longest = count_actions(thresholded.commanded_force_N[_section_mask(thresholded)], plant.dt)
+                t_entry.update({'actuator_actions': actions, 'longest_interval_s': longest,
+                                'u_s_N': thresholds[0], 'u_h_N': thresholds[1], 'u_l_N': thresholds[2]})
+                report.setdefault('_threshold_entries', []).append(t_entry)
+                if seed == 0:
+                    figures['threshold'] = (passive, active, thresholded)
+        report[f'{speed:g}'] = _aggregate(entries)
+        log(f'{speed:g} km/h active: sigma reduction = {report[f"{speed:g}"]["contact_force_std_reduction_percent"]:.2f} %')
+    report['threshold_280'] = _aggregate(report.pop('_threshold_entries'))
+
+    report['perturbation_280'] = {}
+    for case in ('dsa380_case1', 'dsa380_case2'):
+        plant = build_plant(speed_kmh=280.0, spans=options.spans, pantograph=case)
+        passive = run_closed_loop(plant, nominal_settings.replace(control=False), model_pantograph=_nominal())
+        entries = [compare(passive, run_closed_loop(plant, nominal_settings.replace(seed=seed), model_pantograph=_nominal()))
+                   for seed in seeds]
+        report['perturbation_280'][case] = _aggregate(entries)
+        log(f'{case}: sigma reduction = {report["perturbation_280"][case]["contact_force_std_reduction_percent"]:.2f} %')
+
+    report['unevenness_280'] = []
+    for amplitude, wavelength in UNEVENNESS_SETTINGS:
+        plant = build_plant(speed_kmh=280.0, spans=options.spans, unevenness=(amplitude, wavelength))
+        passive = run_closed_loop(plant, nominal_settings.replace(control=False))
+        entries = [compare(passive, run_closed_loop(plant, nominal_settings.replace(seed=seed))) for seed in seeds]
+        entry = _aggregate(entries)
+        entry.update({'amplitude_m': amplitude, 'wavelength_m': wavelength})
+        report['unevenness_280'].append(entry)
+        log(f'unevenness A={amplitude * 1e3:g} mm, lambda={wavelength:g} m: '
+            f'sigma reduction = {entry["contact_force_std_reduction_percent"]:.2f} %')
+    report['wall_s'] = time.perf_counter() - started
+    if options.figures:
+        report['figures'] = write_figures(options.out_dir, figures)
+    return report
+
+
+def _nominal():
+    from panto_msgs_py.pantograph import load_pantograph
+    return load_pantograph('dsa380')
+
+
+def write_figures(out_dir, figures):
+    import matplotlib
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+    out_dir = pathlib.Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    written = []
+
+    figure, axes = plt.subplots(3, 1, figsize=(10, 9), sharex=False)
+    for axis, speed in zip(axes, SPEEDS):
+        passive, active = figures[speed]
+        for result, label in ((passive, 'passive'), (active, 'controlled')):
+            axis.plot(result.position_m, lowpass(result.contact_force_N, 1 / result.dt_s), label=label, linewidth=0.7)
+        axis.axvspan(*passive.section_m, color='0.92')
+        axis.set_title(f'{speed:g} km/h')
+        axis.set_ylabel('contact force [N]')
+        axis.legend(loc='upper right')
+    axes[-1].set_xlabel('position [m]')
+    figure.tight_layout()
+    written.append(_save(figure, out_dir / 'fig09_contact_force.png'))
+
+    passive, active = figures[360.0]
+    figure, axes = plt.subplots(2, 3, figsize=(12, 6))
+    mask = _section_mask(active)
+    t = active.time_s[mask]
+    names = ['x1', 'x2', 'x3']
+    for i in range(3):
+        axes[0, i].plot(t, active.measured_displacement_m[mask, i], '.', markersize=1, color='0.7', label='measured')
+        axes[0, i].plot(t, active.pantograph_displacement_m[mask, i], label='true')
+        axes[0, i].plot(t, active.estimated_state[mask, 2 * i], '--', label='estimated')
+        axes[0, i].set_title(f'{names[i]} [m]')
+        axes[1, i].plot(t, active.pantograph_velocity_m_per_s[mask, i], label='true')
+        axes[1, i].plot(t, active.estimated_state[mask, 2 * i + 1], '--', label='estimated')
+        axes[1, i].set_title(f'{names[i]} velocity [m/s]')
+    axes[0, 0].legend()
+    figure.tight_layout()
+    written.append(_save(figure, out_dir / 'fig08_estimator_360kmh.png'))
+
+    figure, axes = plt.subplots(2, 1, figsize=(10, 6))
+    for speed in SPEEDS:
+        _, active = figures[speed]
+        mask = _section_mask(active)
+        axes[0].plot(active.time_s[mask], active.commanded_force_N[mask], label=f'{speed:g} km/h', linewidth=0.7)
+        peak, frequencies, power = dominant_frequency(active)
+        axes[1].semilogy(frequencies, power, label=f'{speed:g} km/h (peak {peak:.2f} Hz)')
+    axes[0].set_ylabel('control force [N]')
+    axes[1].set_xlim(0, 20)
+    axes[1].set_xlabel('frequency [Hz]')
+    axes[1].legend()
+    figure.tight_layout()
+    written.append(_save(figure, out_dir / 'fig11_control_force_spectrum.png'))
+
+    passive, active, thresholded = figures['threshold']
+    figure, axes = plt.subplots(2, 1, figsize=(10, 6), sharex=True)
+    for result, label in ((passive, 'passive'), (active, 'control I'), (thresholded, 'control II (Eq. 25)')):
+        axes[0].plot(result.position_m, lowpass(result.contact_force_N, 1 / result.dt_s), label=label, linewidth=0.7)
+    axes[1].plot(active.position_m, active.commanded_force_N, label='control I', linewidth=0.7)
+    axes[1].plot(thresholded.position_m, thresholded.commanded_force_N, label='control II', linewidth=0.9)
+    axes[0].legend()
+    axes[1].legend()
+    axes[1].set_xlabel('position [m]')
+    figure.tight_layout()
+    written.append(_save(figure, out_dir / 'fig13_thresholded_280kmh.png'))
+    return written
+
+
+def _save(figure, path):
+    import matplotlib.pyplot as plt
+    figure.savefig(path, dpi=110)
+    plt.close(figure)
+    return str(path)
+
+
+def _pm(mean, spread, digits=2):
+    return f'{mean:.{digits}f} ± {spread:.{digits}f}'
+
+
+def markdown_table(report):
+    rows = []
+    for speed in ('280', '320', '360'):
+        entry = report[speed]
+        paper = PAPER['speeds'][speed]
+        rows.append((f'σ(F) reduction, {speed} km/h [%]', paper['contact_force_std_reduction_percent'],
+                     _pm(entry['contact_force_std_reduction_percent'], entry['contact_force_std_reduction_percent_spread'])))
+        rows.append((f'σ(PCA) reduction, {speed} km/h [%]', paper['collector_acceleration_std_reduction_percent'],
+                     _pm(entry['collector_acceleration_std_reduction_percent'],
+                         entry['collector_acceleration_std_reduction_percent_spread'])))
+        rows.append((f'mean force change (spans 2..N-1), {speed} km/h [N]', '0 ("unchanged")',
+                     _pm(entry['mean_force_change_N'], entry['mean_force_change_N_spread'])))
+        rows.append((f'mean force change (2 central spans), {speed} km/h [N]', '0 ("unchanged")',
+                     _pm(entry['section_mean_force_change_N'], entry['section_mean_force_change_N_spread'])))
+        rows.append((f'max / min force, {speed} km/h [N]', 'max ↓, min ↑ (Fig. 10)',
+                     f"{entry['passive_max_N']:.1f} → {entry['active_max_N']:.1f} / "
+                     f"{entry['passive_min_N']:.1f} → {entry['active_min_N']:.1f}"))
+        rows.append((f'control force RMS, {speed} km/h [N]', '—', _pm(entry['control_force_rms_N'], entry['control_force_rms_N_spread'])))
+        rows.append((f'control force dominant frequency, {speed} km/h [Hz]', '≈ 2 (Fig. 11)',
+                     _pm(entry['dominant_frequency_Hz'], entry['dominant_frequency_Hz_spread'])))
+    rmse = report['360']['estimator_rmse']
+    labels = ['x1 [m]', 'x2 [m]', 'x3 [m]', 'x1\' [m/s]', 'x2\' [m/s]', 'x3\' [m/s]']
+    for label, value, spread, paper_value in zip(labels, rmse, report['360']['estimator_rmse_spread'],
+                                                 PAPER['estimator_rmse_360']):
+        rows.append((f'estimator RMSE {label}, 360 km/h', paper_value, f'{value:.4f} ± {spread:.4f}'))
+    threshold = report['threshold_280']
+    rows.append(('thresholded (Eq. 25) σ(F) reduction, 280 km/h [%]', 24.46,
+                 _pm(threshold['contact_force_std_reduction_percent'], threshold['contact_force_std_reduction_percent_spread'])))
+    rows.append(('thresholded: longest interval between actions [s]', 0.321,
+                 _pm(threshold['longest_interval_s'], threshold['longest_interval_s_spread'], 3)))
+    rows.append(('thresholded: actuator actions in the section', '—',
+                 _pm(threshold['actuator_actions'], threshold['actuator_actions_spread'], 0)))
+    for case, paper_value in PAPER['perturbation_280'].items():
+        entry = report['perturbation_280'][case]
+        rows.append((f'{case} σ(F) reduction, 280 km/h [%]', paper_value,
+                     _pm(entry['contact_force_std_reduction_percent'], entry['contact_force_std_reduction_percent_spread'])))
+    for entry, paper_value in zip(report['unevenness_280'], PAPER['unevenness_280']):
+        rows.append((f"unevenness A = {entry['amplitude_m'] * 1e3:g} mm, λ = {entry['wavelength_m']:g} m: σ(F) reduction [%]",
+                     paper_value, _pm(entry['contact_force_std_reduction_percent'],
+                                      entry['contact_force_std_reduction_percent_spread'])))
+    width = max(len(r[0]) for r in rows)
+    lines = [f"| {'quantity'.ljust(width)} | paper | panto (mean ± spread over {len(report['seeds'])} seeds) |",
+             f"|{'-' * (width + 2)}|-------|------|"]
+    lines += [f'| {name.ljust(width)} | {paper} | {ours} |' for name, paper, ours in rows]
+    return '\n'.join(lines)
+
+
+def to_json(report):
+    return json.dumps(report, indent=2, default=float)
