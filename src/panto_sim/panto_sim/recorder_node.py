@@ -1,0 +1,203 @@
+"""The recorder node: every topic of the panto contract into one MCAP file, as the wire carried it.
+
+* Subscribes with ``raw=True`` to every topic of :data:`panto_msgs_py.topics.TOPICS` (``/clock``
+  included; ``topics`` restricts the set) with that topic's QoS, and writes the CDR bytes with
+  ``log_time = publish_time =`` the message's own stamp (:func:`~panto_msgs_py.mcap_schemas.leading_stamp_ns`);
+  ``controller/gain`` has no stamp and is logged at the recorder's current sim time (``/clock``).
+  The file is then indexed by sim time exactly like the offline runner's (panto_sim.mcap_offline).
+* Metadata: ``panto_run`` at start from the scenario parameters, which the recorder declares
+  under the same names as every other node (``line, speed, spans, pantograph, seed, control,
+  dt, ...``: config/sil.yaml's ``/**`` block sets them for all nodes at once), plus ``mode``
+  (default ``lockstep``) and the line geometry the report needs (span, supports, analysis
+  section, from the line file). The gain (K, gamma) is not a parameter: it is recorded from
+  ``controller/gain`` and repeated, with per-topic counts, in ``panto_run_end`` at close.
+* The chunk in progress is flushed about once per wall-clock second (``flush_period_s``), so a
+  SIGKILL loses at most that second; SIGINT/SIGTERM close the file cleanly (summary included)
+  through :func:`~panto_msgs_py.recording.install_finalizer`, then stop the node.
+* Readiness: once every subscription exists the node logs ``recording N topics to PATH`` and, when
+  ``ready_file`` is set, writes that file (its content is the output path): scripts wait for it.
+* ``idle_timeout_s`` > 0: after the first message, stop cleanly once no message has come for that
+  many wall-clock seconds (a script can then simply wait for the recorder to exit).
+"""
+import dataclasses
+import json
+import os
+import pathlib
+import sys
+import time
+
+from rclpy.node import Node
+
+from panto_msgs_py import topics
+from panto_msgs_py.errors import PantoInputError
+from panto_msgs_py.mcap_schemas import leading_stamp_ns
+from panto_msgs_py.node_support import ScenarioParameters, default_use_sim_time, run_node, steady_clock
+from panto_msgs_py.param_schema import REQUIRED, declare_from_dataclass, param_field
+
+READY_LOG = 'recording'
+
+
+@dataclasses.dataclass(frozen=True)
+class RecorderParameters(ScenarioParameters):
+    """Parameters of the ``recorder`` node (the scenario ones describe the run in the metadata)."""
+
+    output: str = param_field(REQUIRED, 'MCAP file to write (parent directories are created)', read_only=True)
+    topics: list[str] = param_field([], 'topics to record (names of the contract); empty = all of them',
+                                    read_only=True)
+    mode: str = param_field('lockstep', 'run mode stored in the metadata (lockstep, paced, replay, ...)',
+                            read_only=True)
+    flush_period_s: float = param_field(1.0, 'wall-clock period of the chunk flush (bounds the loss on SIGKILL)',
+                                        's', 0.01, 3600.0, read_only=True)
+    ready_file: str = param_field('', 'written once all subscriptions exist (for scripts); empty = none',
+                                  read_only=True)
+    idle_timeout_s: float = param_field(0.0, 'stop cleanly after this long without a message (after the first); '
+                                             '0 = run until SIGINT/SIGTERM', 's', 0.0, 86400.0, read_only=True)
+    analysis_spans: int = param_field(2, 'spans of the EN 50318 analysis section stored in the metadata', '', 1,
+                                      400, read_only=True)
+
+
+def recorder_metadata(params):
+    """``panto_run`` of a live recording: scenario, mode, versions, digest and the line geometry."""
+    from panto_msgs_py.recording import run_metadata
+    from panto_sim.metrics import central_section
+    from panto_sim.params import load_line
+    span = float(load_line(params.line).span_m)
+    length = span * params.spans
+    section = central_section(length, span, params.analysis_spans)
+    scenario = {f.name: getattr(params, f.name) for f in dataclasses.fields(ScenarioParameters)}
+    metadata = run_metadata(seed=params.seed, line=params.line, speed_kmh=params.speed, pantograph=params.pantograph,
+                            gain=[], gamma=float('nan'), mode=params.mode, parameters=scenario)
+    metadata.update({
+        'control': 'on' if params.control else 'off',
+        'dt_s': repr(float(params.dt)), 'dt_ns': str(params.dt_ns), 'spans': str(params.spans),
+        'span_m': repr(span), 'line_length_m': repr(length), 'start_position_m': repr(0.5 * span),
+        'support_positions_m': json.dumps([span * i for i in range(params.spans + 1)]),
+        'analysis_spans': str(params.analysis_spans),
+        'analysis_section_m': json.dumps([float(section[0]), float(section[1])]),
+        'element_length_m': repr(float(params.element_length)),
+        'unevenness_m': json.dumps([params.unevenness_amplitude, params.unevenness_wavelength]),
+        'control_period_steps': str(params.control_period_steps),
+    })
+    return metadata, scenario
+
+
+class RecorderNode(Node):
+    """Raw subscriptions on the contract's topics into a :class:`~panto_msgs_py.recording.RunRecorder`.
+
+    ``install_signal_handlers=False`` (tests, several nodes in one process) leaves the process's
+    signal handlers alone; :meth:`close` then finalises the file.
+    """
+
+    def __init__(self, install_signal_handlers=True, **node_options):
+        super().__init__('recorder', **node_options)
+        self.params = p = declare_from_dataclass(self, RecorderParameters)
+        default_use_sim_time(self)
+        from panto_msgs_py.recording import RunRecorder, install_finalizer
+        wanted = list(p.topics) or list(topics.TOPICS)
+        unknown = [name for name in wanted if name not in topics.TOPICS and name.lstrip('/') not in topics.TOPICS]
+        if unknown:
+            raise PantoInputError(f'topics: {unknown[0]!r} is not a panto topic; known: {", ".join(topics.TOPICS)}')
+        metadata, scenario = recorder_metadata(p)
+        output = pathlib.Path(p.output)
+        try:
+            output.parent.mkdir(parents=True, exist_ok=True)
+            self.recorder = RunRecorder(output, metadata, namespace=self.get_namespace())
+        except OSError as error:
+            raise PantoInputError(f'output={p.output!r}: {error.strerror}') from None
+        self.recorder.add_parameters(scenario)
+        self._uninstall = install_finalizer(self.recorder) if install_signal_handlers else None
+        self.gain = None
+        self.first_message_wall = None
+        self.last_message_wall = None
+        self.done = False
+        self.exit_code = 0
+        self._raw_subscriptions = []
+        for name in wanted:
+            spec = topics.topic_spec(name)
+            callback = self._on_gain if spec.name == topics.CONTROLLER_GAIN else self._writer_for(spec.name)
+            self._raw_subscriptions.append(self.create_subscription(spec.msg_class(), spec.name, callback,
+                                                                spec.qos_profile(), raw=True))
+        self.topics = [topics.topic_spec(name).name for name in wanted]
+        self._flush_timer = self.create_timer(p.flush_period_s, self.recorder.flush, clock=steady_clock())
+        if p.idle_timeout_s > 0.0:
+            self._idle_timer = self.create_timer(min(0.1, p.idle_timeout_s), self._check_idle, clock=steady_clock())
+        if p.ready_file:
+            ready = pathlib.Path(p.ready_file)
+            ready.parent.mkdir(parents=True, exist_ok=True)
+            partial = ready.with_name(ready.name + '.partial')
+            partial.write_text(str(output) + '\n')
+            os.replace(partial, ready)           # appears whole, never half-written
+        self.get_logger().info(f'{READY_LOG} {len(self.topics)} topics to {output}')
+
+    def _writer_for(self, topic):
+        write = self.recorder.write_cdr
+
+        def on_message(data):
+            try:
+                stamp = leading_stamp_ns(data)
+            except ValueError:
+                return
+            write(topic, data, stamp)
+            self._seen()
+        return on_message
+
+    def _on_gain(self, data):
+        self.recorder.write_cdr(topics.CONTROLLER_GAIN, data, self.get_clock().now().nanoseconds)
+        try:
+            from panto_msgs_py.convert import gain_from_msg
+            from rclpy.serialization import deserialize_message
+            from std_msgs.msg import Float64MultiArray
+            self.gain = gain_from_msg(deserialize_message(data, Float64MultiArray))
+        except Exception:        # noqa: BLE001  a malformed gain is still recorded as it came
+            self.gain = None
+        self._seen()
+
+    def _seen(self):
+        now = time.monotonic()
+        if self.first_message_wall is None:
+            self.first_message_wall = now
+        self.last_message_wall = now
+
+    def _check_idle(self):
+        if self.last_message_wall is not None and time.monotonic() - self.last_message_wall > self.params.idle_timeout_s:
+            self.done = True
+
+    @property
+    def message_counts(self):
+        """Messages written so far, by topic name of the contract."""
+        return self.recorder.message_counts
+
+    def close(self):
+        """Write ``panto_run_end`` (counts, gain) and finish the file; idempotent, safe after a signal."""
+        recorder = self.recorder
+        if not recorder.closed:
+            end = {'message_counts': json.dumps(recorder.message_counts, sort_keys=True)}
+            if self.gain is not None:
+                end['controller_gain'] = json.dumps([float(v) for v in self.gain[0]])
+                end['controller_gamma'] = repr(float(self.gain[1]))
+            recorder.add_metadata('panto_run_end', end)
+        recorder.close()
+
+    def finish(self):
+        counts = self.recorder.message_counts
+        closed_by_signal = self.recorder.closed_by_signal
+        self.close()
+        total = sum(counts.values())
+        how = 'closed on signal' if closed_by_signal else 'closed'
+        self.get_logger().info(f'{total} messages on {len(counts)} topics written to {self.recorder.path} ({how}; '
+                               f'{self.recorder.dropped_after_close} dropped after close)')
+
+    def destroy_node(self):
+        self.close()
+        if self._uninstall is not None:
+            self._uninstall()
+            self._uninstall = None
+        return super().destroy_node()
+
+
+def main(args=None):
+    sys.exit(run_node(RecorderNode, args, prog='recorder'))
+
+
+if __name__ == '__main__':
+    main()
