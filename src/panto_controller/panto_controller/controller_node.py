@@ -21,7 +21,7 @@ from rclpy.node import Node
 
 from panto_msgs_py import convert, topics
 from panto_msgs_py.errors import PantoInputError
-from panto_msgs_py.node_support import Diagnostics, ScenarioParameters, check_dt_ns, default_use_sim_time, run_node
+from panto_msgs_py.node_support import say, Diagnostics, ScenarioParameters, check_dt_ns, default_use_sim_time, run_node
 from panto_msgs_py.param_schema import declare_from_dataclass, param_field
 
 
@@ -159,7 +159,7 @@ class ControllerNode(Node):
 
     def finish(self):
         self.diag.publish()
-        self.get_logger().info(f'{self.commands} commands; {self.diag.summary()}')
+        say(self, f'{self.commands} commands; {self.diag.summary()}')
 
 
 def main(args=None):

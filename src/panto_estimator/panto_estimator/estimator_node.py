@@ -16,7 +16,7 @@ import numpy as np
 from rclpy.node import Node
 
 from panto_msgs_py import convert, topics
-from panto_msgs_py.node_support import (Diagnostics, ScenarioParameters, check_dt_ns, default_use_sim_time, run_node,
+from panto_msgs_py.node_support import (say, Diagnostics, ScenarioParameters, check_dt_ns, default_use_sim_time, run_node,
                                         steady_clock)
 from panto_msgs_py.param_schema import declare_from_dataclass, param_field
 
@@ -142,7 +142,7 @@ class EstimatorNode(Node):
 
     def finish(self):
         self.diag.publish()
-        self.get_logger().info(f'{self.estimates} estimates; {self.diag.summary()}')
+        say(self, f'{self.estimates} estimates; {self.diag.summary()}')
 
 
 def main(args=None):

@@ -139,6 +139,14 @@ class Diagnostics:
         return ', '.join(f'{key}={value}' for key, value in sorted(self.counts.items()))
 
 
+def say(node, text):
+    """Log ``text`` at INFO, or print it to stderr once the context is shut down (after SIGINT)."""
+    if node.context.ok():
+        node.get_logger().info(text)
+    else:
+        print(f'[{node.get_name()}] {text}', file=sys.stderr, flush=True)
+
+
 def spin_until(executor, condition, timeout_s, step_s=0.01):
     """Spin ``executor`` until ``condition()`` or the wall-clock deadline; returns condition()."""
     deadline = time.monotonic() + timeout_s

@@ -31,7 +31,7 @@ import numpy as np
 from rclpy.node import Node
 
 from panto_msgs_py import convert, topics
-from panto_msgs_py.node_support import (EXIT_FAILURE, Diagnostics, ScenarioParameters, check_dt_ns,
+from panto_msgs_py.node_support import (say, EXIT_FAILURE, Diagnostics, ScenarioParameters, check_dt_ns,
                                         default_use_sim_time, run_node, steady_clock)
 from panto_msgs_py.param_schema import declare_from_dataclass, param_field
 
@@ -326,7 +326,7 @@ class PlantNode(Node):
         """At exit: the JSON line of statistics on stdout, the diagnostics summary in the log."""
         self.diag.publish()
         print(json.dumps(self.summary()), flush=True)
-        self.get_logger().info(f'finished at step {self.outputs.step}/{self.last_step}; {self.diag.summary()}')
+        say(self, f'finished at step {self.outputs.step}/{self.last_step}; {self.diag.summary()}')
 
 
 def main(args=None):

@@ -12,7 +12,7 @@ import sys
 from rclpy.node import Node
 
 from panto_msgs_py import convert, topics
-from panto_msgs_py.node_support import Diagnostics, ScenarioParameters, check_dt_ns, default_use_sim_time, run_node
+from panto_msgs_py.node_support import say, Diagnostics, ScenarioParameters, check_dt_ns, default_use_sim_time, run_node
 from panto_msgs_py.param_schema import declare_from_dataclass, param_field
 
 
@@ -71,7 +71,7 @@ class SensorNode(Node):
 
     def finish(self):
         self.diag.publish()
-        self.get_logger().info(f'{self.measured} measurements; {self.diag.summary()}')
+        say(self, f'{self.measured} measurements; {self.diag.summary()}')
 
 
 def main(args=None):

@@ -1,0 +1,71 @@
+"""Node parameters: config/sil.yaml matches the schemas; bad values are refused with one line, exit 2."""
+import os
+import subprocess
+import sys
+
+import pytest
+
+from panto_testing import REPO, VENV_BIN
+
+from panto_controller.controller_node import ControllerParameters
+from panto_estimator.estimator_node import EstimatorParameters
+from panto_msgs_py.config import load_yaml_mapping
+from panto_msgs_py.param_schema import from_mapping, load_parameters, parameter_specs, yaml_keys_match
+from panto_sim.plant_node import PlantParameters
+from panto_sim.sensor_node import SensorParameters
+
+SIL = REPO / 'config' / 'sil.yaml'
+SCHEMAS = {'plant': PlantParameters, 'sensors': SensorParameters, 'estimator': EstimatorParameters,
+           'controller': ControllerParameters}
+
+
+@pytest.mark.parametrize('node', sorted(SCHEMAS))
+def test_sil_yaml_block_matches_schema_and_defaults(node):
+    cls = SCHEMAS[node]
+    keys = yaml_keys_match(cls, SIL, node)
+    declared = {spec.name for spec in parameter_specs(cls)}
+    assert set(keys) <= declared
+    # the file states exactly the code defaults (the file documents them; drift would surprise)
+    assert load_parameters(cls, SIL, node) == from_mapping(cls, {})
+
+
+def test_wildcard_block_keys_are_scenario_parameters():
+    wildcard = load_yaml_mapping(SIL)['/**']['ros__parameters']
+    for key in set(wildcard) - {'use_sim_time'}:
+        assert all(key in {s.name for s in parameter_specs(cls)} for cls in SCHEMAS.values()), key
+
+
+def _run(script, *ros_args):
+    env = dict(os.environ, ROS_DOMAIN_ID=os.environ.get('ROS_DOMAIN_ID', '43'))
+    env.setdefault('ROS_LOG_DIR', '/tmp/roslog_c')
+    return subprocess.run([str(VENV_BIN / script), '--ros-args', *ros_args], capture_output=True, text=True,
+                          timeout=60, env=env, cwd=REPO)
+
+
+@pytest.mark.parametrize('script,args,line', [
+    ('panto-plant', ['-p', 'speed:=900.0'],
+     'plant: error: speed=900.0 km/h is outside the allowed range [1, 500] km/h'),
+    ('panto-plant', ['-p', 'speed:=300'],
+     'plant: error: speed=300 is an integer, expected a float: write 300.0'),
+    ('panto-plant', ['-p', 'mode:=fast'],
+     "plant: error: mode='fast' is not allowed: choose one of lockstep, paced"),
+    ('panto-sensors', ['-p', 'sensor_noise_std:=-1.0'],
+     'sensors: error: sensor_noise_std=-1.0 m is outside the allowed range [0, 1] m'),
+    ('panto-controller', ['-p', 'stale_after_periods:=1'],
+     'controller: error: stale_after_periods=1 is outside the allowed range [2, 1e+06]'),
+    ('panto-estimator', ['-p', 'spans:=2'],
+     'estimator: error: spans=2 is outside the allowed range [3, 400]'),
+])
+def test_bad_parameter_is_one_line_and_exit_2(script, args, line):
+    result = _run(script, *args)
+    assert result.returncode == 2, result.stderr
+    assert result.stderr.strip() == line
+    assert 'Traceback' not in result.stderr
+
+
+def test_bad_value_in_params_file_is_refused(tmp_path):
+    bad = tmp_path / 'bad.yaml'
+    bad.write_text('controller:\n  ros__parameters:\n    threshold: true\n    threshold_u_h: -50.0\n')
+    result = _run('panto-controller', '--params-file', str(SIL), '--params-file', str(bad))
+    assert result.returncode == 2
+    assert result.stderr.strip() == ('controller: error: threshold_u_h=-50.0 N must be >= threshold_u_l=-20.0 N')

@@ -1,0 +1,64 @@
+"""scripts/run_sil.sh end to end: separate processes over DDS, two concurrent graphs on their own domains."""
+import json
+import os
+import subprocess
+
+import pytest
+
+from panto_testing import REPO
+
+SCRIPT = REPO / 'scripts' / 'run_sil.sh'
+FLAGS = ['--speed', '300', '--spans', '4', '--distance', '100', '--seed', '3']
+
+
+def _start(*flags):
+    env = dict(os.environ)
+    env.setdefault('ROS_LOG_DIR', '/tmp/roslog_c')
+    return subprocess.Popen(['bash', str(SCRIPT), *flags], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True, env=env, cwd=REPO)
+
+
+def _finish(process, timeout=120):
+    out, err = process.communicate(timeout=timeout)
+    return process.returncode, out, err
+
+
+def test_two_concurrent_graphs_on_different_domains_are_isolated_and_correct():
+    first = _start(*FLAGS, '--domain-id', '45', '--json')
+    second = _start(*FLAGS, '--domain-id', '46', '--json')
+    results = [_finish(first), _finish(second)]
+    summaries = []
+    for rc, out, err in results:
+        assert rc == 0, err[-2000:]
+        summary = json.loads(out.strip().splitlines()[-1])
+        assert summary['steps'] == summary['requested_steps'] == 1200
+        assert all(value == 0 for value in summary['diagnostics'].values()), summary['diagnostics']
+        summaries.append(summary)
+    # same scenario and seed: the same trace (k_bar may differ in the last ulp between processes)
+    for key, value in summaries[0]['statistics'].items():
+        assert summaries[1]['statistics'][key] == pytest.approx(value, rel=1e-9, abs=1e-9), key
+    assert 20.0 < summaries[0]['statistics']['std_N'] < 30.0
+
+
+def test_table_output_and_passive_run():
+    rc, out, err = _finish(_start(*FLAGS, '--control', 'off', '--domain-id', '47'))
+    assert rc == 0, err[-2000:]
+    assert out.splitlines()[0].split() [0] == 'mean_force_N'
+    assert any(line.split()[:2] == ['control', 'False'] for line in out.splitlines())
+
+
+@pytest.mark.parametrize('flags,line', [
+    (['--bogus'], "run_sil.sh: error: unknown flag '--bogus' (see --help)"),
+    (['--control', 'maybe'], "run_sil.sh: error: --control 'maybe' must be on or off"),
+    (['--speed', 'fast'], "run_sil.sh: error: --speed 'fast' is not a number (km/h)"),
+    (['--domain-id', '150'], "run_sil.sh: error: --domain-id '150' must be a whole number in [0, 101]"),
+])
+def test_bad_flag_is_one_line_and_exit_2(flags, line):
+    rc, out, err = _finish(_start(*flags), timeout=30)
+    assert rc == 2 and err.strip() == line and out == ''
+
+
+def test_refused_node_parameter_stops_the_run_with_status_2():
+    rc, out, err = _finish(_start('--speed', '900', '--spans', '4', '--domain-id', '48'), timeout=60)
+    assert rc == 2
+    assert 'error: speed=900.0 km/h is outside the allowed range [1, 500] km/h' in err
