@@ -3,8 +3,9 @@
     panto simulate --line beijing_tianjin --speed 280 --spans 12 [--control on] [--json] [--out runs/x.mcap]
     panto validate en50318 [--json]
     panto design stiffness --line beijing_tianjin
-    panto design controller --line beijing_tianjin --speed 280 --u-max 100 --dx-max 0.02 --rho 300 [--sweep]
+    panto design controller --line beijing_tianjin --speed 280 --u-max 100 --dx-max 0.01 --rho 300 [--sweep]
     panto experiment paper [--json]
+    panto report RUN.mcap [OTHER.mcap ...] [--json]
 
 Every bad input ends with one line on stderr naming it and exit status 2, never a traceback.
 """
@@ -151,7 +152,8 @@ def cmd_simulate(args):
     writer = None
     if args.out and str(args.out).endswith('.mcap'):
         from panto_sim.mcap_offline import McapRunWriter
-        writer = McapRunWriter(args.out, plant, settings, metadata={'mode': 'offline'})
+        pathlib.Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+        writer = McapRunWriter(args.out, plant, settings)
     try:
         result = run_closed_loop(plant, settings, progress=not args.json,
                                  on_step=writer.on_step if writer is not None else None)
@@ -410,6 +412,9 @@ def make_parser():
     controller_parser.add_argument('--sweep-out', default='runs/design_sweep.png')
     controller_parser.add_argument('--json', action='store_true')
     controller_parser.set_defaults(handler=cmd_design_controller)
+
+    from panto_sim.report import add_report_parser
+    add_report_parser(commands)
     return parser
 
 
@@ -420,6 +425,9 @@ def main(argv=None):
         return args.handler(args)
     except PantoInputError as error:
         print(f'panto {args.command}: error: {error}', file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except OSError as error:
+        print(f'panto {args.command}: error: {error.filename or ""}: {error.strerror}', file=sys.stderr)
         return EXIT_BAD_INPUT
     except KeyboardInterrupt:
         print(f'panto {args.command}: interrupted', file=sys.stderr)

@@ -54,10 +54,15 @@ def estimator_rmse(result):
     return np.sqrt(np.mean(np.column_stack([displacement, velocity]) ** 2, axis=0))
 
 
-def dominant_frequency(result):
-    """Peak of the Welch spectrum of the commanded force over the analysis section, Hz."""
-    force = result.commanded_force_N[_section_mask(result)]
-    frequencies, power = scipy.signal.welch(force - force.mean(), fs=1.0 / result.dt_s, nperseg=min(len(force), 4096))
+def dominant_frequency(result, span_m=48.0):
+    """Peak of the Welch spectrum (4 s Hann segments) of the commanded force between the end spans, Hz.
+
+    The two-span section alone (1-1.2 s) resolves only ~1 Hz; the long window resolves 0.25 Hz.
+    """
+    mask = (result.position_m >= span_m) & (result.position_m <= result.position_m[-1] - 0.5 * span_m)
+    force = result.commanded_force_N[mask]
+    segment = min(len(force), int(round(4.0 / result.dt_s)))
+    frequencies, power = scipy.signal.welch(force - force.mean(), fs=1.0 / result.dt_s, nperseg=segment)
     return float(frequencies[1:][np.argmax(power[1:])]), frequencies, power
 
 
