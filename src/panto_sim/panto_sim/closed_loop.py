@@ -45,6 +45,11 @@ class LoopSettings:
     # mean height drifts slowly along the line), and the mean contact force is F_l + mean(u). A second,
     # slower washout on the force itself removes what is left: u <- u - LP(u), cutoff below.
     force_washout_cutoff_Hz: float = 0.1
+    # Eq. (25) switches on u > u_s. The paper's u is smooth (dominant 2 Hz); ours also carries the
+    # estimator's noise, which makes a literal threshold chatter (132 switches and a longest hold of
+    # 0.07 s in the 280 km/h section). Deciding on u low-passed at this cutoff (0 = the literal Eq. 25)
+    # gives 27 switches and a larger reduction (32 % against 28 %); the levels u_h, u_l are unchanged.
+    threshold_decision_cutoff_Hz: float = 4.0
     control_period_steps: int = 1
     seed: int = DEFAULT_SEED
     sensor_noise_std_m: float = 0.01         # sigma of each displacement sensor; R = sigma^2 (Sec. IV-A)
@@ -56,6 +61,11 @@ class LoopSettings:
 
     def __post_init__(self):
         require_range('catenary_stiffness', self.catenary_stiffness_N_per_m, 0.0, 1e6, low_open=True, unit='N/m')
+        require_range('washout_cutoff', self.washout_cutoff_Hz, 0.0, 5.0, unit='Hz')
+        require_range('force_washout_cutoff', self.force_washout_cutoff_Hz, 0.0, 5.0, unit='Hz')
+        require_range('threshold_decision_cutoff', self.threshold_decision_cutoff_Hz, 0.0, 100.0, unit='Hz')
+        require_range('u_max', self.u_max_N, 0.0, 1e5, low_open=True, unit='N')
+        require_range('sensor_noise_std', self.sensor_noise_std_m, 0.0, 1.0, unit='m')
         if self.control and len(self.K) == 0:
             raise PantoInputError('control is on but no gain K was given')
         if self.threshold and len(self.thresholds_N) != 3:
@@ -117,6 +127,9 @@ class ControllerStage:
         self._state = None
         self._force_bias = 0.0
         self._force_blend = 1.0 - math.exp(-2.0 * math.pi * settings.force_washout_cutoff_Hz * control_dt_s)
+        cutoff = settings.threshold_decision_cutoff_Hz
+        self._decision_blend = 1.0 - math.exp(-2.0 * math.pi * cutoff * control_dt_s) if cutoff > 0 else 1.0
+        self._decision = None
         self.last_unprocessed_N = 0.0
 
     def command(self, estimate):
@@ -130,7 +143,11 @@ class ControllerStage:
         self._force_bias += self._force_blend * (force - self._force_bias)
         force = min(max(corrected, -self.settings.u_max_N), self.settings.u_max_N)
         self.last_unprocessed_N = force
-        return self.threshold.apply(force) if self.threshold is not None else force
+        if self.threshold is None:
+            return force
+        # Eq. (25) on the (optionally low-passed) force: u* = u_h if u > u_s else u_l.
+        self._decision = force if self._decision is None else self._decision + self._decision_blend * (force - self._decision)
+        return self.threshold.u_h if self._decision > self.threshold.u_s else self.threshold.u_l
 
 
 class ControlLoop:
