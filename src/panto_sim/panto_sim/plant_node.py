@@ -271,14 +271,22 @@ class PlantNode(Node):
         pub[topics.CLOCK].publish(convert.clock_msg(stamp))
         pub[topics.PANTOGRAPH_STATE].publish(convert.joint_state_from_arrays(
             stamp, self.names, out.pantograph_displacement_m, out.pantograph_velocity_m_per_s))
-        pub[topics.CONTACT_FORCE].publish(convert.wrench_z_msg(stamp, topics.COLLECTOR_FRAME, out.contact_force_N))
-        pub[topics.COLLECTOR_ACCELERATION].publish(
-            convert.accel_z_msg(stamp, topics.COLLECTOR_FRAME, out.collector_acceleration_m_per_s2))
-        pub[topics.CONTACT_POINT].publish(convert.point_msg(stamp, topics.TRACK_FRAME, out.position_m,
-                                                            z=out.wire_height_m))
-        pub[topics.SUPPORT_UPLIFT].publish(convert.joint_state_from_arrays(stamp, self.support_names,
-                                                                           out.support_uplift_m))
-        pub[topics.APPLIED_FORCE].publish(convert.wrench_z_msg(stamp, topics.ACTUATOR_FRAME, out.applied_force_N))
+        # The outputs nobody in the loop reads are built only while someone (recorder, Foxglove, a
+        # test) subscribes: building and serialising them is a third of the plant's per-step cost.
+        if pub[topics.CONTACT_FORCE].get_subscription_count():
+            pub[topics.CONTACT_FORCE].publish(convert.wrench_z_msg(stamp, topics.COLLECTOR_FRAME, out.contact_force_N))
+        if pub[topics.COLLECTOR_ACCELERATION].get_subscription_count():
+            pub[topics.COLLECTOR_ACCELERATION].publish(
+                convert.accel_z_msg(stamp, topics.COLLECTOR_FRAME, out.collector_acceleration_m_per_s2))
+        if pub[topics.CONTACT_POINT].get_subscription_count():
+            pub[topics.CONTACT_POINT].publish(convert.point_msg(stamp, topics.TRACK_FRAME, out.position_m,
+                                                                z=out.wire_height_m))
+        if pub[topics.SUPPORT_UPLIFT].get_subscription_count():
+            pub[topics.SUPPORT_UPLIFT].publish(convert.joint_state_from_arrays(stamp, self.support_names,
+                                                                               out.support_uplift_m))
+        if pub[topics.APPLIED_FORCE].get_subscription_count():
+            pub[topics.APPLIED_FORCE].publish(convert.wrench_z_msg(stamp, topics.ACTUATOR_FRAME,
+                                                                   out.applied_force_N))
         self.position[k] = out.position_m
         self.contact_force[k] = out.contact_force_N
         np.maximum(self.uplift_max, out.support_uplift_m, out=self.uplift_max)

@@ -1,0 +1,149 @@
+"""Real-time factor of the 4-process SIL graph in lock-step at 1 kHz, and its per-step overhead
+against the rclpy 4-hop ring floor measured on the spot (same executor, same machine).
+
+    .venv/bin/python bench/graph.py [--distance 300] [--executors events single] [--loops 2000]
+
+Per executor it reports: the ring floor (median and p90 ms per 4-hop loop: relay processes that
+only forward one WrenchStamped), the graph's wall time per control step from the plant's summary
+(run_sil.sh --json, plant dt = control period = 1 ms), the offline compute per step of the same
+closed loop (run_closed_loop: plant step + sensors + filter + controller, no ROS), the overhead
+= graph - compute, and overhead / floor. Target: RTF >= 1 and overhead <= 1.5x the floor.
+"""
+import argparse
+import json
+import os
+import pathlib
+import statistics
+import subprocess
+import sys
+import time
+
+REPO = pathlib.Path(__file__).resolve().parents[1]
+PY = str(REPO / '.venv' / 'bin' / 'python')
+
+
+def ring_member(index, loops, executor_kind):
+    """One ring process: forward ring/index -> ring/index+1; member 0 starts loops and times them."""
+    import rclpy
+    from geometry_msgs.msg import WrenchStamped
+
+    from panto_msgs_py.node_support import make_executor
+    from panto_msgs_py.qos import CONTROL_LOOP
+    rclpy.init()
+    node = rclpy.create_node(f'ring{index}')
+    qos = CONTROL_LOOP.to_rclpy()
+    pub = node.create_publisher(WrenchStamped, f'ring/r{(index + 1) % 4}', qos)
+    times, state = [], {'sent': 0.0, 'n': 0}
+
+    def on(msg):
+        if index != 0:
+            pub.publish(msg)
+            return
+        now = time.perf_counter()
+        times.append(now - state['sent'])
+        state['n'] += 1
+        if state['n'] < loops:
+            state['sent'] = time.perf_counter()
+            pub.publish(msg)
+    node.create_subscription(WrenchStamped, f'ring/r{index}', on, qos)
+    executor = make_executor(executor_kind, rclpy.get_default_context())
+    executor.add_node(node)
+    if index == 0:
+        deadline = time.monotonic() + 30.0
+        while node.count_subscribers('ring/r1') < 1 or node.count_publishers('ring/r0') < 1 or \
+                node.count_subscribers('ring/r3') < 1 or node.count_subscribers('ring/r2') < 1:
+            executor.spin_once(timeout_sec=0.05)
+            if time.monotonic() > deadline:
+                sys.exit('ring incomplete')
+        end = time.monotonic() + 1.0
+        while time.monotonic() < end:
+            executor.spin_once(timeout_sec=0.05)
+        state['sent'] = time.perf_counter()
+        pub.publish(WrenchStamped())
+        while state['n'] < loops:
+            executor.spin_once(timeout_sec=1.0)
+        warm = times[min(100, len(times) // 10):]
+        warm.sort()
+        print(json.dumps({'median_ms': 1e3 * statistics.median(warm), 'p90_ms': 1e3 * warm[int(0.9 * len(warm))]}))
+    else:
+        try:
+            while rclpy.ok():
+                executor.spin_once(timeout_sec=0.1)
+        except Exception:
+            pass
+    node.destroy_node()
+    rclpy.try_shutdown()
+
+
+def ring_floor(executor_kind, loops, domain):
+    env = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
+    env.setdefault('ROS_LOG_DIR', '/tmp/roslog_c')
+    members = [subprocess.Popen([PY, __file__, '--ring-member', str(i), '--loops', str(loops), '--executor',
+                                 executor_kind], env=env, stdout=subprocess.PIPE, text=True) for i in (1, 2, 3)]
+    lead = subprocess.run([PY, __file__, '--ring-member', '0', '--loops', str(loops), '--executor', executor_kind],
+                          env=env, capture_output=True, text=True, timeout=300)
+    for member in members:
+        member.send_signal(2)
+    for member in members:
+        member.wait(timeout=10)
+    if not lead.stdout.strip():
+        sys.exit(f"ring lead failed: {lead.stderr[-800:]}")
+    return json.loads(lead.stdout.strip().splitlines()[-1])
+
+
+def graph_run(executor_kind, distance, domain):
+    env = dict(os.environ, PANTO_EXECUTOR=executor_kind)
+    env.setdefault('ROS_LOG_DIR', '/tmp/roslog_c')
+    result = subprocess.run(['bash', str(REPO / 'scripts' / 'run_sil.sh'), '--speed', '300', '--spans', '12',
+                             '--distance', str(distance), '--domain-id', str(domain), '--json'],
+                            env=env, capture_output=True, text=True, timeout=900)
+    if result.returncode:
+        sys.exit(f'run_sil.sh failed ({result.returncode}): {result.stderr[-500:]}')
+    return json.loads(result.stdout.strip().splitlines()[-1])
+
+
+def offline_compute(distance):
+    from panto_controller.hinf_lmi import design_controller
+    from panto_msgs_py.node_support import ScenarioParameters
+    from panto_sim.closed_loop import LoopSettings, default_catenary_stiffness, run_closed_loop
+    scenario = ScenarioParameters(speed=300.0, spans=12)
+    plant = scenario.build_plant()
+    k_bar = default_catenary_stiffness(plant)
+    design = design_controller(scenario.load_pantograph(), k_bar)
+    settings = LoopSettings(catenary_stiffness_N_per_m=k_bar, K=tuple(design.K), gamma=design.gamma)
+    steps = int(distance / (plant.speed * plant.dt))
+    started = time.perf_counter()
+    run_closed_loop(plant, settings, steps=steps)
+    return 1e3 * (time.perf_counter() - started) / steps
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument('--distance', type=float, default=300.0, help='m of line per graph run (300 km/h)')
+    parser.add_argument('--executors', nargs='+', default=['events', 'single'], choices=['events', 'single'])
+    parser.add_argument('--loops', type=int, default=2000)
+    parser.add_argument('--domain', type=int, default=49)
+    parser.add_argument('--ring-member', type=int, default=None, help=argparse.SUPPRESS)
+    parser.add_argument('--executor', default='events', help=argparse.SUPPRESS)
+    args = parser.parse_args()
+    if args.ring_member is not None:
+        ring_member(args.ring_member, args.loops, args.executor)
+        return
+    compute = offline_compute(args.distance)
+    print(f'offline closed loop (plant + stages, no ROS): {compute:.3f} ms/step')
+    rows = []
+    for kind in args.executors:
+        ring = ring_floor(kind, args.loops, args.domain)
+        summary = graph_run(kind, args.distance, args.domain)
+        per_step = 1e3 * summary['wall_s'] / summary['steps']
+        overhead = per_step - compute
+        rows.append((kind, ring['median_ms'], ring['p90_ms'], per_step, summary['real_time_factor'], overhead,
+                     overhead / ring['median_ms']))
+    print('| executor | ring 4-hop median ms | ring p90 ms | graph ms/step | RTF | overhead ms | overhead/floor |')
+    print('|---|---|---|---|---|---|---|')
+    for row in rows:
+        print('| {} | {:.3f} | {:.3f} | {:.3f} | {:.3f} | {:.3f} | {:.2f} |'.format(*row))
+
+
+if __name__ == '__main__':
+    main()
