@@ -1,0 +1,268 @@
+"""The replay node: a recorded run published again on its topics, with ``/clock`` from its stamps.
+
+The file's messages are grouped by log time (= the sim stamp t_k, panto_sim.mcap_offline and the
+recorder both write it so) and published group by group, in stamp order: first ``/clock`` = t_k,
+then the group's messages as recorded (the wire CDR bytes, untouched). ``controller/gain`` and any
+other one-shot (TRANSIENT_LOCAL) topic is published once, before the first group.
+
+Pacing:
+
+* ``rate: 0.0`` (default): as fast as the graph follows. With ``wait_for`` (e.g.
+  ``estimator/state``) the next group goes out only when a message stamped >= t_k arrived on that
+  topic (or after ``wait_timeout_s``, counted), so a fresh node downstream processes every step:
+  lock-step. ``wait_after`` names the topic whose groups need that answer (default: every group
+  that holds a replayed message; e.g. ``sensors/displacement`` when the control period is > 1).
+* ``rate: r`` > 0: group t_k is due at wall time t0 + (t_k - t_0) / r (1.0 = the recorded rate).
+
+``topics`` (list) restricts what is replayed (``/clock`` is always generated unless ``clock`` is
+false; the recorded ``/clock`` itself is never republished). Before the first group the node waits
+up to ``start_timeout_s`` for a subscriber on every replayed topic (and a publisher of
+``wait_for``). It stops when the file is done and reports one JSON line on stdout.
+"""
+import dataclasses
+import json
+import os
+import sys
+import time
+
+from rclpy.node import Node
+
+from panto_msgs_py import topics
+from panto_msgs_py.errors import PantoInputError
+from panto_msgs_py.param_schema import REQUIRED, declare_from_dataclass, param_field
+
+
+@dataclasses.dataclass(frozen=True)
+class ReplayParameters:
+    """Parameters of the ``replay`` node."""
+
+    input: str = param_field(REQUIRED, 'MCAP run file to replay', read_only=True)
+    topics: list[str] = param_field([], 'topics to replay; empty = every recorded topic', read_only=True)
+    rate: float = param_field(0.0, 'replay speed relative to the recording; 0 = step by step, as fast as followed',
+                              '', 0.0, 1000.0, read_only=True)
+    clock: bool = param_field(True, 'publish /clock = t_k before the messages of each step', read_only=True)
+    wait_for: str = param_field('', 'topic whose message stamped >= t_k releases the next step (rate 0); '
+                                    'empty = do not wait', read_only=True)
+    wait_after: str = param_field('', 'only steps holding this topic wait for wait_for; empty = every step',
+                                  read_only=True)
+    wait_timeout_s: float = param_field(2.0, 'wall-clock wait for wait_for before going on (counted)', 's', 0.001,
+                                        3600.0, read_only=True)
+    start_timeout_s: float = param_field(10.0, 'wall-clock wait for subscribers before the first step', 's', 0.0,
+                                         3600.0, read_only=True)
+    settle_s: float = param_field(0.2, 'extra wait after the subscribers are there (DDS matching)', 's', 0.0,
+                                  60.0, read_only=True)
+
+
+def load_groups(path, wanted=None):
+    """``(one_shot, groups)`` of a run file: raw messages ``(topic, cdr)`` grouped by log time.
+
+    ``one_shot``: messages of TRANSIENT_LOCAL topics (the gain), published once at start;
+    ``groups``: ``[(t_ns, [(topic, cdr), ...]), ...]`` sorted by t_ns, file order within a group.
+    ``wanted``: relative or absolute topic names to keep (None = all). The recorded ``/clock`` is left out.
+    """
+    return _load_groups(path, wanted)
+
+
+def _load_groups(path, wanted):
+    from mcap.exceptions import McapError
+    from mcap.records import Channel, Message
+
+    from panto_msgs_py.recording import iter_records
+    keep = None if wanted is None else {topics.resolve_topic_name(t) for t in wanted}
+    channels, one_shot, by_time = {}, [], {}
+    try:
+        for record, _ in iter_records(path):
+            if isinstance(record, Channel):
+                channels[record.id] = record
+            elif isinstance(record, Message):
+                name = channels[record.channel_id].topic
+                if name == topics.CLOCK or (keep is not None and name not in keep):
+                    continue
+                spec = topics.TOPICS.get(name) or topics.TOPICS.get(name.lstrip('/'))
+                if spec is None:
+                    continue
+                if spec.qos.durability == 'transient_local':
+                    one_shot.append((spec.name, bytes(record.data)))
+                else:
+                    by_time.setdefault(record.log_time, []).append((spec.name, bytes(record.data)))
+    except (McapError, OSError, ValueError) as error:
+        raise PantoInputError(f'input={path}: cannot read ({" ".join(str(error).split())})') from None
+    return one_shot, sorted(by_time.items())
+
+
+class ReplayNode(Node):
+    """Publishes a run file again; drive it with :func:`run_replay` (or ``main``)."""
+
+    def __init__(self, **node_options):
+        super().__init__('replay', **node_options)
+        self.params = p = declare_from_dataclass(self, ReplayParameters)
+        if not os.path.isfile(p.input):
+            raise PantoInputError(f'input={p.input!r}: no such file')
+        for name in list(p.topics) + [n for n in (p.wait_for, p.wait_after) if n]:
+            if name not in topics.TOPICS and name.lstrip('/') not in topics.TOPICS:
+                raise PantoInputError(f'{name!r} is not a panto topic; known: {", ".join(topics.TOPICS)}')
+        self.one_shot, self.groups = _load_groups(p.input, list(p.topics) or None)
+        names = {name for name, _ in self.one_shot} | {name for _, group in self.groups for name, _ in group}
+        self._pubs = {}
+        for name in sorted(names) + ([topics.CLOCK] if p.clock else []):
+            spec = topics.topic_spec(name)
+            self._pubs[spec.name] = self.create_publisher(spec.msg_class(), spec.name, spec.qos_profile())
+        self.wait_for = topics.topic_spec(p.wait_for).name if p.wait_for else None
+        self.wait_after = topics.topic_spec(p.wait_after).name if p.wait_after else None
+        self.answered_ns = -1
+        if self.wait_for:
+            spec = topics.topic_spec(self.wait_for)
+            self.create_subscription(spec.msg_class(), spec.name, self._on_answer, spec.qos_profile(), raw=True)
+        self.index = 0
+        self.last_group_size = 0
+        self.published = 0
+        self.wait_timeouts = 0
+        self.phase = 'start'
+        self.phase_since = time.monotonic()
+        self.awaiting_ns = None
+        self.wall_start = None
+        self.done = False
+        self.exit_code = 0
+        self.get_logger().info(f'replaying {len(self.groups)} steps of {p.input} on {len(self._pubs)} topics '
+                               f'({"rate " + format(p.rate, "g") if p.rate > 0 else "step by step"}'
+                               f'{", waiting for " + self.wait_for if self.wait_for else ""})')
+
+    def _on_answer(self, data):
+        from panto_msgs_py.mcap_schemas import leading_stamp_ns
+        try:
+            self.answered_ns = max(self.answered_ns, leading_stamp_ns(data))
+        except ValueError:
+            pass
+
+    # -- scheduling
+    def _ready_to_start(self):
+        p = self.params
+        now = time.monotonic()
+        if self.phase == 'start':
+            complete = all(pub.get_subscription_count() > 0 for pub in self._pubs.values())
+            if self.wait_for:
+                complete = complete and self.count_publishers(self.wait_for) > 0
+            if complete or now - self.phase_since > p.start_timeout_s:
+                if not complete:
+                    self.get_logger().warning('subscribers incomplete after start_timeout_s: starting anyway')
+                self.phase, self.phase_since = 'settle', now
+            return False
+        if self.phase == 'settle':
+            if now - self.phase_since < p.settle_s:
+                return False
+            for name, data in self.one_shot:
+                self._pubs[name].publish(data)
+            self.phase = 'run'
+            self.wall_start = now
+        return True
+
+    def _needs_answer(self, group):
+        if not self.wait_for:
+            return False
+        if self.wait_after is None:
+            return bool(group)
+        return any(name == self.wait_after for name, _ in group)
+
+    def advance(self):
+        """Publish what is due now; returns the seconds the caller may spin before calling again."""
+        if self.done:
+            return 0.05
+        if not self._ready_to_start():
+            return 0.01
+        p = self.params
+        if self.awaiting_ns is not None:
+            if self.answered_ns >= self.awaiting_ns:
+                self.awaiting_ns = None
+            elif time.monotonic() - self.phase_since > p.wait_timeout_s:
+                self.wait_timeouts += 1
+                self.get_logger().warning(f'no {self.wait_for} stamped >= {self.awaiting_ns} ns within '
+                                          f'{p.wait_timeout_s:g} s: going on (#{self.wait_timeouts})')
+                self.awaiting_ns = None
+            else:
+                return 0.001
+        if self.index >= len(self.groups):
+            self.done = True
+            return 0.0
+        t_ns, group = self.groups[self.index]
+        if p.rate > 0.0:
+            due = self.wall_start + (t_ns - self.groups[0][0]) / 1e9 / p.rate
+            wait = due - time.monotonic()
+            if wait > 0:
+                return min(wait, 0.01)
+        self._publish_group(t_ns, group)
+        self.index += 1
+        if self._needs_answer(group) and p.rate == 0.0:
+            self.awaiting_ns = t_ns
+            self.phase_since = time.monotonic()
+            return 0.001
+        return 0.0
+
+    def _publish_group(self, t_ns, group):
+        if self.params.clock:
+            from panto_msgs_py.mcap_schemas import encode_clock
+            self._pubs[topics.CLOCK].publish(encode_clock(t_ns))
+        for name, data in group:
+            self._pubs[name].publish(data)
+            self.published += 1
+        self.last_group_size = len(group) + 1
+
+    def summary(self):
+        return {'steps': self.index, 'messages': self.published, 'wait_timeouts': self.wait_timeouts,
+                'input': self.params.input}
+
+    def finish(self):
+        print(json.dumps(self.summary()), flush=True)
+
+
+def run_replay(executor, node, timeout_s=None):
+    """Spin ``executor`` (with ``node`` and whatever listens) until the replay is done or the deadline."""
+    deadline = None if timeout_s is None else time.monotonic() + timeout_s
+    while not node.done and (deadline is None or time.monotonic() < deadline):
+        spin_pending(executor, node.advance(), node.last_group_size + 2)
+    return node.done
+
+
+def spin_pending(executor, pause_s, drain):
+    """One ``spin_once(pause_s)``, then up to ``drain`` more without waiting: the callbacks a group caused
+    run before the next group goes out, so subscribers in this executor keep up with the replay."""
+    executor.spin_once(timeout_sec=pause_s)
+    for _ in range(drain):
+        executor.spin_once(timeout_sec=0.0)
+
+
+def main(args=None):
+    """The Jazzy main() shape (node_support.run_node), driving :meth:`ReplayNode.advance` between spins."""
+    import rclpy
+    from rclpy.executors import ExternalShutdownException
+
+    from panto_msgs_py.errors import EXIT_BAD_INPUT
+    from panto_msgs_py.node_support import make_executor
+    try:
+        rclpy.init(args=sys.argv if args is None else args)
+    except Exception as error:       # noqa: BLE001
+        print(f'replay: error: {" ".join(str(error).split())}', file=sys.stderr)
+        sys.exit(EXIT_BAD_INPUT)
+    node, status = None, 0
+    try:
+        try:
+            node = ReplayNode()
+        except PantoInputError as error:
+            print(f'replay: error: {error}', file=sys.stderr)
+            status = EXIT_BAD_INPUT
+            raise KeyboardInterrupt from None      # straight to the clean-up
+        executor = make_executor(os.environ.get('PANTO_EXECUTOR', 'events'), rclpy.get_default_context())
+        executor.add_node(node)
+        while rclpy.ok() and not node.done:
+            spin_pending(executor, node.advance(), node.last_group_size + 2)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.finish()
+            node.destroy_node()
+        rclpy.try_shutdown()
+    sys.exit(status)
+
+
+if __name__ == '__main__':
+    main()
