@@ -36,6 +36,31 @@ def _positive_int(text):
     return value
 
 
+def _count(low, high):
+    """A whole number in [low, high] (argparse type)."""
+    def parse(text):
+        value = _positive_int(text)
+        if not low <= value <= high:
+            raise argparse.ArgumentTypeError(f'{value} is outside the allowed range [{low}, {high}]')
+        return value
+    return parse
+
+
+def _actuator(text):
+    """none | delay:STEPS | lag:SECONDS (the plant-side actuator model)."""
+    kind, _, value = text.partition(':')
+    if kind == 'none' and not value:
+        return ('none', 0, 0.01)
+    if kind == 'delay' and value.isdigit():
+        return ('delay', int(value), 0.01)
+    if kind == 'lag':
+        try:
+            return ('lag', 0, float(value))
+        except ValueError:
+            pass
+    raise argparse.ArgumentTypeError(f'{text!r} must be none, delay:STEPS or lag:SECONDS, e.g. lag:0.01')
+
+
 def _float(text):
     try:
         return float(text)
@@ -78,8 +103,10 @@ def add_loop_arguments(parser):
                         help='thresholded actuation, Eq. (25) (needs --control on)')
     parser.add_argument('--seed', type=_positive_int, default=0, help='seed of the sensor noise')
     parser.add_argument('--gain', default=None, help='gain YAML from `panto design controller` (default: designed now)')
-    parser.add_argument('--control-period-steps', type=_positive_int, default=1,
+    parser.add_argument('--control-period-steps', type=_count(1, 1000), default=1,
                         help='plant steps per control period (multi-rate)')
+    parser.add_argument('--actuator', type=_actuator, default=('none', 0, 0.01), metavar='none|delay:STEPS|lag:S',
+                        help='actuator dynamics between the commanded and the applied force (plant side)')
 
 
 def build_plant(args, default_pantograph='dsa380'):
@@ -154,8 +181,11 @@ def cmd_simulate(args):
         from panto_sim.mcap_offline import McapRunWriter
         pathlib.Path(args.out).parent.mkdir(parents=True, exist_ok=True)
         writer = McapRunWriter(args.out, plant, settings)
+    from panto_sim.closed_loop import ActuatorStage
+    kind, delay_steps, time_constant = args.actuator
+    actuator = ActuatorStage(kind, plant.dt, delay_steps, time_constant) if kind != 'none' else None
     try:
-        result = run_closed_loop(plant, settings, progress=not args.json,
+        result = run_closed_loop(plant, settings, progress=not args.json, actuator=actuator,
                                  on_step=writer.on_step if writer is not None else None)
     finally:
         if writer is not None:
@@ -384,8 +414,8 @@ def make_parser():
 
     experiment_parser = commands.add_parser('experiment', help="reproduce the paper's experiments offline")
     experiment_parser.add_argument('name', choices=['paper'], help='the experiment set')
-    experiment_parser.add_argument('--spans', type=_positive_int, default=12, help='spans of the Beijing-Tianjin model')
-    experiment_parser.add_argument('--seeds', type=_positive_int, default=3, help='sensor-noise seeds per controlled case')
+    experiment_parser.add_argument('--spans', type=_count(3, 400), default=12, help='spans of the Beijing-Tianjin model')
+    experiment_parser.add_argument('--seeds', type=_count(1, 50), default=3, help='sensor-noise seeds per controlled case')
     experiment_parser.add_argument('--out-dir', default='runs/experiment_paper', help='figures and tables go here')
     experiment_parser.add_argument('--json', action='store_true')
     experiment_parser.set_defaults(handler=cmd_experiment)
@@ -395,7 +425,7 @@ def make_parser():
     stiffness_parser = design_commands.add_parser('stiffness', help='fit Eq. (9) to the line\'s FE static stiffness')
     stiffness_parser.add_argument('--line', default='beijing_tianjin')
     stiffness_parser.add_argument('--spans', type=_positive_int, default=5)
-    stiffness_parser.add_argument('--points', type=_positive_int, default=97, help='stiffness samples over one span')
+    stiffness_parser.add_argument('--points', type=_count(17, 2001), default=97, help='stiffness samples over one span')
     stiffness_parser.add_argument('--out', default=None, help='YAML path (default config/stiffness/LINE.yaml)')
     stiffness_parser.add_argument('--json', action='store_true')
     stiffness_parser.set_defaults(handler=cmd_design_stiffness)
