@@ -359,7 +359,7 @@ def design_sweep(plant, args, out_png):
     passive = run_closed_loop(plant, passive_settings)
     rows = []
     for u_max in (50.0, 100.0, 200.0):
-        for rho in (100.0, 300.0, 1000.0):
+        for rho in (100.0, 200.0, 300.0, 450.0):
             try:
                 settings = build_loop_settings(plant, control=True, options=ControllerDesignOptions(u_max, args.dx_max, rho),
                                                catenary_stiffness=passive_settings.catenary_stiffness_N_per_m)

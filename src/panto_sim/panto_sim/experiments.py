@@ -160,6 +160,11 @@ def run_paper_experiments(options=ExperimentOptions()):
                 if seed == 0:
                     figures['threshold'] = (passive, active, thresholded)
         report[f'{speed:g}'] = _aggregate(entries)
+        # Beyond the paper: its printed gain (Sec. IV-B) on this plant, with this estimator.
+        from panto_controller.hinf_lmi import paper_gain
+        paper_settings = nominal_settings.replace(K=tuple(float(v) for v in paper_gain()))
+        report[f'paper_gain_{speed:g}'] = _aggregate([compare(passive, run_closed_loop(plant, paper_settings.replace(seed=seed)))
+                                                      for seed in seeds])
         log(f'{speed:g} km/h active: sigma reduction = {report[f"{speed:g}"]["contact_force_std_reduction_percent"]:.2f} %')
     report['threshold_280'] = _aggregate(report.pop('_threshold_entries'))
 
@@ -288,6 +293,11 @@ def markdown_table(report):
                      f"{entry['passive_max_N']:.1f} → {entry['active_max_N']:.1f} / "
                      f"{entry['passive_min_N']:.1f} → {entry['active_min_N']:.1f}"))
         rows.append((f'control force RMS, {speed} km/h [N]', '—', _pm(entry['control_force_rms_N'], entry['control_force_rms_N_spread'])))
+        paper_gain_entry = report[f'paper_gain_{speed}']
+        rows.append((f"the paper's printed K on this plant: σ(F) reduction, {speed} km/h [%]", '—',
+                     _pm(paper_gain_entry['contact_force_std_reduction_percent'],
+                         paper_gain_entry['contact_force_std_reduction_percent_spread'])
+                     + f" (RMS u {paper_gain_entry['control_force_rms_N']:.1f} N)"))
         rows.append((f'control force dominant frequency, {speed} km/h [Hz]', '≈ 2 (Fig. 11)',
                      _pm(entry['dominant_frequency_Hz'], entry['dominant_frequency_Hz_spread'])))
     rmse = report['360']['estimator_rmse']
