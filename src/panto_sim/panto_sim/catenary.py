@@ -197,42 +197,49 @@ class Catenary:
         local = np.array([shape[element, 0], shape[element, 1], shape[element + 1, 0], shape[element + 1, 1]])
         return float(hermite_shape(xi, length) @ local)
 
-    def point_load_stiffness(self, positions_m, force_N=100.0, with_slack=True, max_iterations=50):
-        """Static stiffness F/w of the CW to an upward point load at each position (slack droppers handled)."""
-        K = self.K.tocsc()
-        factor = spla.splu(K)
-        stiffness = []
+    def static_deflection(self, load, with_slack=True, max_iterations=50):
+        """Static deviation u from the static state under ``load`` (reduced DOFs), slack droppers exact.
+
+        For a slack set S the dropper springs of S are taken out of K and their static tension T0
+        put back as a load: (K - k_d sum_S d d^T) u = f + sum_S T0 d, with d = e_MW - e_CW. The set
+        is updated from the tensions T0 + k_d d^T u until it repeats (an active-set iteration; a
+        plain fixed point on the correction force converges like k_d / (k_d + k_wire) ~ 0.95 per
+        iteration here, too slowly). Returns (u, slack mask).
+        """
         kd = self.line.dropper_stiffness_N_per_m
+        tension0 = self.static.dropper_tension_N
+        slack = np.zeros(len(self.dropper_cw), dtype=bool)
+        for _ in range(max_iterations):
+            matrix = self.K
+            rhs = np.asarray(load, dtype=float).copy()
+            if slack.any():
+                cw, mw = self.dropper_cw[slack], self.dropper_mw[slack]
+                rows = np.concatenate([cw, mw, cw, mw])
+                cols = np.concatenate([cw, mw, mw, cw])
+                values = np.concatenate([np.full(2 * len(cw), -kd), np.full(2 * len(cw), kd)])
+                matrix = matrix + sp.csr_matrix((values, (rows, cols)), shape=matrix.shape)
+                np.add.at(rhs, mw, tension0[slack])
+                np.add.at(rhs, cw, -tension0[slack])
+            u = spla.spsolve(matrix.tocsc(), rhs)
+            tension = tension0 + kd * (u[self.dropper_mw] - u[self.dropper_cw])
+            new_slack = (tension < 0.0) if with_slack else slack
+            if np.array_equal(new_slack, slack):
+                return u, slack
+            slack = new_slack
+        raise PantoInputError(f'line {self.line.name}: the static slack-dropper set did not settle in {max_iterations} iterations')
+
+    def point_load_stiffness(self, positions_m, force_N=100.0, with_slack=True):
+        """Static stiffness F/w of the CW to an upward point load at each position (slack droppers handled)."""
+        stiffness = []
         for x in np.atleast_1d(positions_m):
             element, xi, length = self.contact_element(float(x))
             dofs = self.element_cw_dofs(element)
             shape = hermite_shape(xi, length)
-            load = np.zeros(self.dof_count)
             keep = dofs >= 0
+            load = np.zeros(self.dof_count)
             load[dofs[keep]] = shape[keep] * force_N
-            slack = np.zeros(len(self.dropper_cw), dtype=bool)
-            for _ in range(max_iterations):
-                total = load.copy()
-                # A slack dropper carries nothing: remove its spring from the linear model by a force
-                # pair equal to the linear spring force, iterated to a fixed point of the slack set.
-                displacement = factor.solve(total)
-                for _inner in range(max_iterations):
-                    tension = self.static.dropper_tension_N + kd * (displacement[self.dropper_mw] - displacement[self.dropper_cw])
-                    correction = np.where(slack, tension, 0.0)
-                    total = load.copy()
-                    np.add.at(total, self.dropper_mw, correction)
-                    np.add.at(total, self.dropper_cw, -correction)
-                    new_displacement = factor.solve(total)
-                    if np.max(np.abs(new_displacement - displacement)) < 1e-13:
-                        break
-                    displacement = new_displacement
-                tension = self.static.dropper_tension_N + kd * (displacement[self.dropper_mw] - displacement[self.dropper_cw])
-                new_slack = (tension < 0) if with_slack else slack
-                if np.array_equal(new_slack, slack):
-                    break
-                slack = new_slack
-            uplift = float(shape[keep] @ displacement[dofs[keep]])
-            stiffness.append(force_N / uplift)
+            displacement, _ = self.static_deflection(load, with_slack=with_slack)
+            stiffness.append(force_N / float(shape[keep] @ displacement[dofs[keep]]))
         return np.asarray(stiffness)
 
 

@@ -133,3 +133,27 @@ def test_dynamic_matrices_are_symmetric_positive_definite(beijing_tianjin):
         assert abs(matrix - matrix.T).max() < 1e-9 * abs(matrix).max()
     eigenvalues = scipy.sparse.linalg.eigsh(catenary.K.tocsc(), k=1, sigma=0, which='LM', return_eigenvectors=False)
     assert eigenvalues.min() > 0
+
+
+def test_static_deflection_with_slack_droppers_satisfies_the_nonlinear_equilibrium(beijing_tianjin):
+    # A 600 N upward point load lifts the contact wire past the droppers next to it: they go slack.
+    # Check the complementarity (slack: linear tension < 0 and no force; taut: tension >= 0) and the
+    # residual of the nonlinear equilibrium K u = f + sum_slack T_lin (e_MW - e_CW) to round-off.
+    catenary = Catenary(beijing_tianjin, 5, 0.5)
+    element, xi, length = catenary.contact_element(96.0 + 24.0)
+    dofs = catenary.element_cw_dofs(element)
+    load = np.zeros(catenary.dof_count)
+    load[dofs] = hermite_shape(xi, length) * 600.0
+    u, slack = catenary.static_deflection(load)
+    assert slack.sum() >= 1
+    tension = catenary.static.dropper_tension_N + beijing_tianjin.dropper_stiffness_N_per_m * (
+        u[catenary.dropper_mw] - u[catenary.dropper_cw])
+    assert np.all(tension[slack] < 0) and np.all(tension[~slack] >= 0)
+    correction = np.zeros(catenary.dof_count)
+    np.add.at(correction, catenary.dropper_mw[slack], tension[slack])
+    np.add.at(correction, catenary.dropper_cw[slack], -tension[slack])
+    residual = catenary.K @ u - load - correction
+    assert np.abs(residual).max() < 1e-9 * 600.0
+    # Slack droppers make the line softer than the linear (all-taut) model under the same load.
+    u_linear, _ = catenary.static_deflection(load, with_slack=False)
+    assert load @ u > load @ u_linear
