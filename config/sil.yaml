@@ -30,6 +30,7 @@ plant:
     actuator_delay_steps: 0
     actuator_time_constant: 0.01
     wait_for_graph: true
+    wait_for_recorder: false
     graph_timeout_s: 60.0
     startup_settle_s: 0.5
     analysis_spans: 2

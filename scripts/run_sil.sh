@@ -3,6 +3,9 @@
 # --out), each `--ros-args --params-file config/sil.yaml --params-file <flags as a /** override>`.
 # Waits for the plant to finish the requested distance, stops the others (SIGINT, then SIGTERM,
 # then SIGKILL), prints the plant's EN 50318 statistics and exits with the plant's status.
+# With --out the plant waits for the recorder's subscriptions before step 0 (wait_for_recorder), and
+# after the plant exits the recorder drains its queue and stops by itself (idle_timeout_s), so the
+# file holds every step 0..N of every loop topic.
 #
 #   scripts/run_sil.sh [--line NAME] [--speed KMH] [--spans N] [--pantograph NAME] [--control on|off]
 #                      [--threshold on|off] [--seed N] [--mode lockstep|paced] [--rtf X] [--distance M]
@@ -17,6 +20,7 @@ die() { echo "$prog: error: $*" >&2; exit 2; }
 
 line=beijing_tianjin speed=280 spans=12 pantograph=dsa380 control=on threshold=off seed=0 mode=lockstep rtf=1
 distance=0 period=1 out='' domain='' json=0
+recorder_idle_s=1.0 recorder_drain_s=10   # the recorder stops 1 s after the last loop message; give up after 10 s
 while [ $# -gt 0 ]; do
   flag=$1
   case $flag in
@@ -72,6 +76,9 @@ plant:
     real_time_factor: $(float "$rtf")
     distance_m: $(float "$distance")
 YAML
+if [ -n "$out" ]; then
+  printf '    wait_for_recorder: true\n' >> "$tmp/flags.yaml"
+fi
 params=(--ros-args --params-file "$repo/config/sil.yaml" --params-file "$tmp/flags.yaml")
 
 pids=() names=()
@@ -102,7 +109,8 @@ start() {  # start NAME COMMAND...: background, remembered for stop_all
 
 if [ -n "$out" ]; then
   mkdir -p "$(dirname "$out")"
-  start recorder "$bin/panto-recorder" "${params[@]}" -p "recorder:output:=$out" -p "recorder:ready_file:=$tmp/recorder.ready"
+  start recorder "$bin/panto-recorder" "${params[@]}" -p "recorder:output:=$out" -p "recorder:ready_file:=$tmp/recorder.ready" \
+    -p "recorder:idle_timeout_s:=$recorder_idle_s"
   for _ in $(seq 300); do [ -f "$tmp/recorder.ready" ] && break; kill -0 "${pids[0]}" 2>/dev/null || break; sleep 0.1; done
   if [ ! -f "$tmp/recorder.ready" ]; then
     wait "${pids[0]}"; rc=$?; echo "$prog: error: the recorder did not become ready (status $rc)" >&2
@@ -130,6 +138,13 @@ if [ -n "$status" ]; then
   kill -INT "$plant" 2>/dev/null; pids+=("$plant"); cleanup; exit "$status"
 fi
 wait "$plant"; status=$?
+if [ -n "$out" ]; then
+  # Let the recorder write what is still queued: it exits by itself once idle (idle_timeout_s).
+  for _ in $(seq $(( recorder_drain_s * 10 ))); do kill -0 "${pids[0]}" 2>/dev/null || break; sleep 0.1; done
+  if kill -0 "${pids[0]}" 2>/dev/null; then
+    echo "$prog: warning: the recorder was still busy ${recorder_drain_s} s after the plant finished: stopping it" >&2
+  fi
+fi
 stop_all
 if [ -s "$tmp/plant.json" ]; then
   if [ $json = 1 ]; then

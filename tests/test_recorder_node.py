@@ -136,7 +136,8 @@ def test_sigint_and_sigterm_finalise_the_file(tmp_path, signum):
     from mcap.reader import make_reader
     with open(output, 'rb') as stream:
         summary = make_reader(stream).get_summary()
-    assert summary.statistics.message_count == 200 * len(LOOP_TOPICS)
+    own_status = run[T.DIAGNOSTICS]['count'] if T.DIAGNOSTICS in run else 0   # the recorder's matching reports
+    assert summary.statistics.message_count == 200 * len(LOOP_TOPICS) + own_status
 
 
 def test_sigkill_leaves_a_readable_prefix(tmp_path):
@@ -153,3 +154,41 @@ def test_sigkill_leaves_a_readable_prefix(tmp_path):
     counts = [run[t]['count'] for t in LOOP_TOPICS]
     assert min(counts) == 300, counts
     np.testing.assert_array_equal(run[T.CONTACT_FORCE]['t_ns'], np.arange(300) * DT_NS)
+
+
+
+def test_plant_graph_ignores_the_recorder_and_waits_for_its_matches(tmp_path):
+    """The recorder's subscriptions never complete the loop; wait_for_recorder holds step 0 until the
+    recorder reports a matched publisher on every loop topic (its /diagnostics status)."""
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+
+    from graph_testing import SCENARIO, overrides
+    from panto_sim.plant_node import PlantNode
+    with ros_context() as context:
+        plant = PlantNode(context=context, parameter_overrides=overrides(dict(
+            SCENARIO, distance_m=5.0, wait_for_recorder=True, startup_settle_s=0.0)))
+        recorder = _recorder(context, tmp_path / 'wait.mcap')
+        other = rclpy.create_node('stand_ins', context=context)
+        executor = SingleThreadedExecutor(context=context)
+        for node in (plant, recorder, other):
+            executor.add_node(node)
+        try:
+            spin_until(executor, lambda: False, 1.0)
+            assert plant.phase == 'graph' and plant.outputs.step == 0
+            assert plant.graph_missing() == f'subscriber on {T.PANTOGRAPH_STATE} (0/1)'   # the recorder's do not count
+            assert recorder.unmatched_loop_topics == 3       # the plant's 7 topics matched; no sensors, estimator, controller
+            # the other three writers and the loop's readers: the recorder reports 0, the plant starts
+            for name in (T.DISPLACEMENT, T.ESTIMATOR_STATE, T.ACTUATOR_FORCE):
+                spec = T.TOPICS[name]
+                other.create_publisher(spec.msg_class(), name, spec.qos_profile())
+            for name in (T.PANTOGRAPH_STATE, T.DISPLACEMENT, T.ESTIMATOR_STATE, T.ACTUATOR_FORCE):
+                spec = T.TOPICS[name]
+                other.create_subscription(spec.msg_class(), name, lambda msg: None, spec.qos_profile())
+            assert spin_until(executor, lambda: plant.phase != 'graph', 10.0), plant.graph_missing()
+            assert recorder.unmatched_loop_topics == 0 and plant.recorder_unmatched == 0
+            assert plant._recorder_status_sub is None      # no /diagnostics callbacks once running
+        finally:
+            executor.shutdown()
+            for node in (plant, recorder, other):
+                node.destroy_node()

@@ -3,9 +3,10 @@ import json
 import os
 import subprocess
 
+import numpy as np
 import pytest
 
-from panto_testing import REPO
+from panto_testing import REPO, run_tool
 
 SCRIPT = REPO / 'scripts' / 'run_sil.sh'
 FLAGS = ['--speed', '300', '--spans', '4', '--distance', '100', '--seed', '3']
@@ -62,3 +63,30 @@ def test_refused_node_parameter_stops_the_run_with_status_2():
     rc, out, err = _finish(_start('--speed', '900', '--spans', '4', '--domain-id', '48'), timeout=60)
     assert rc == 2
     assert 'error: speed=900.0 km/h is outside the allowed range [1, 500] km/h' in err
+
+
+def test_recording_holds_every_step_and_the_report_equals_the_plant(tmp_path):
+    """--out: the plant waits for the recorder, the recorder drains after the plant: steps 0..N everywhere."""
+    from panto_msgs_py.recording import read_run
+    from ros_helpers import DT_NS, LOOP_TOPICS
+    out = tmp_path / 'sil.mcap'
+    domain = os.environ.get('ROS_DOMAIN_ID', '44')
+    rc, stdout, err = _finish(_start('--speed', '300', '--spans', '4', '--distance', '50', '--seed', '5',
+                                     '--domain-id', domain, '--out', str(out), '--json'))
+    assert rc == 0, err[-2000:]
+    assert 'warning' not in err                     # the recorder stopped by itself (idle), not on a signal
+    summary = json.loads(stdout.strip().splitlines()[-1])
+    steps = summary['steps']
+    assert steps == summary['requested_steps'] == 600
+    run = read_run(out)
+    assert run.complete
+    for topic in LOOP_TOPICS:
+        entry = run[topic]
+        assert entry['count'] == steps + 1, (topic, entry['count'])
+        np.testing.assert_array_equal(entry['log_time_ns'], np.arange(steps + 1) * DT_NS)
+    report = run_tool('panto', 'report', str(out), '--json', '--no-figures', '--out-dir', str(tmp_path))
+    assert report.returncode == 0, report.stderr
+    recorded = json.loads(report.stdout)['runs'][0]
+    assert recorded['steps'] == steps
+    for key in ('std_N', 'mean_force_N', 'stat_max_N', 'actual_min_N'):
+        assert recorded['statistics'][key] == pytest.approx(summary['statistics'][key], rel=0, abs=1e-9), key

@@ -19,6 +19,7 @@ from panto_msgs_py.errors import EXIT_BAD_INPUT, PantoInputError
 from panto_msgs_py.param_schema import param_field
 
 EXIT_FAILURE = 1
+RECORDER_NODE = 'recorder'      # the recorder's node name: the plant waits for it (wait_for_recorder)
 
 
 @dataclasses.dataclass(frozen=True)

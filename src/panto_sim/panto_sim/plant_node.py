@@ -4,7 +4,13 @@ Lock-step protocol (``mode: lockstep``, the reference mode; m = ``control_period
 
 1. Start: wait until the graph is complete (a subscriber on ``plant/pantograph_state``,
    ``sensors/displacement`` and ``estimator/state``, a publisher of ``controller/actuator_force``
-   and two subscribers of it: the plant and the estimator), then ``startup_settle_s`` more.
+   and two subscribers of it: the plant and the estimator; the recorder's endpoints do not count),
+   and with ``wait_for_recorder`` until the node named ``recorder`` subscribes to every topic of
+   the loop (the plant's, ``/clock``, ``sensors/displacement``, ``estimator/state`` and
+   ``controller/actuator_force``) and reports on ``/diagnostics`` that it has matched a publisher
+   on each (``unmatched_loop_topics`` = 0: discovery between the recorder and another node can lag
+   by a second), then ``startup_settle_s`` more. A volatile writer sends nothing to a reader not
+   yet discovered, so without the wait a recording may miss the first steps of a topic.
 2. Publish step k: ``/clock`` = t_k first, then pantograph state, contact force, collector
    acceleration, contact point, support uplift and applied force, all stamped t_k = k * dt_ns.
 3. If k is a control instant (k % m == 0) wait for the ``controller/actuator_force`` stamped
@@ -31,12 +37,15 @@ import numpy as np
 from rclpy.node import Node
 
 from panto_msgs_py import convert, topics
-from panto_msgs_py.node_support import (say, EXIT_FAILURE, Diagnostics, ScenarioParameters, check_dt_ns,
-                                        default_use_sim_time, run_node, steady_clock)
+from panto_msgs_py.node_support import (say, EXIT_FAILURE, RECORDER_NODE, Diagnostics, ScenarioParameters,
+                                        check_dt_ns, default_use_sim_time, run_node, steady_clock)
 from panto_msgs_py.param_schema import declare_from_dataclass, param_field
 
 GRAPH = ((topics.PANTOGRAPH_STATE, 'sub', 1), (topics.DISPLACEMENT, 'sub', 1), (topics.ESTIMATOR_STATE, 'sub', 1),
          (topics.ACTUATOR_FORCE, 'pub', 1), (topics.ACTUATOR_FORCE, 'sub', 2))
+PLANT_TOPICS = (topics.CLOCK, topics.PANTOGRAPH_STATE, topics.CONTACT_FORCE, topics.COLLECTOR_ACCELERATION,
+                topics.CONTACT_POINT, topics.SUPPORT_UPLIFT, topics.APPLIED_FORCE)
+RECORDED_LOOP = PLANT_TOPICS + (topics.DISPLACEMENT, topics.ESTIMATOR_STATE, topics.ACTUATOR_FORCE)
 FALLBACK_FORCE_N = 0.0
 
 
@@ -66,6 +75,8 @@ class PlantParameters(ScenarioParameters):
                                        read_only=True)
     graph_timeout_s: float = param_field(60.0, 'give up (exit 1) when the graph is still incomplete after this',
                                          's', 0.1, 3600.0, read_only=True)
+    wait_for_recorder: bool = param_field(False, 'wait before step 0 until the node named recorder subscribes to '
+                                                 'every loop topic (run_sil.sh --out sets it)', read_only=True)
     startup_settle_s: float = param_field(0.5, 'extra wall-clock wait after the graph is complete (DDS matching)',
                                           's', 0.0, 60.0, read_only=True)
     analysis_spans: int = param_field(2, 'spans of the EN 50318 analysis section, centred on the line', '', 1, 400,
@@ -108,12 +119,17 @@ class PlantNode(Node):
                                        'nonfinite_commands', 'malformed_commands'))
         qos = topics.TOPICS
         self._pub = {}
-        for name in (topics.CLOCK, topics.PANTOGRAPH_STATE, topics.CONTACT_FORCE, topics.COLLECTOR_ACCELERATION,
-                     topics.CONTACT_POINT, topics.SUPPORT_UPLIFT, topics.APPLIED_FORCE):
+        for name in PLANT_TOPICS:
             spec = qos[name]
             self._pub[name] = self.create_publisher(spec.msg_class(), name, spec.qos_profile())
         spec = qos[topics.ACTUATOR_FORCE]
         self.create_subscription(spec.msg_class(), topics.ACTUATOR_FORCE, self._on_force, spec.qos_profile())
+        self.recorder_unmatched = None       # the recorder's unmatched_loop_topics (wait_for_recorder)
+        self._recorder_status_sub = None
+        if p.wait_for_recorder:
+            spec = qos[topics.DIAGNOSTICS]
+            self._recorder_status_sub = self.create_subscription(spec.msg_class(), topics.DIAGNOSTICS,
+                                                                 self._on_diagnostics, spec.qos_profile())
 
         self.state = plant.initial_state()
         self.outputs = plant.initial_outputs(self.state)
@@ -126,7 +142,7 @@ class PlantNode(Node):
         self.error = None
         self.started_wall = None
         self.finished_wall = None
-        self.phase = 'graph' if (p.mode == 'lockstep' and p.wait_for_graph) else 'settle'
+        self.phase = 'graph' if (p.mode == 'lockstep' and p.wait_for_graph) or p.wait_for_recorder else 'settle'
         self.phase_started = time.monotonic()
         period = 0.01 if p.mode == 'lockstep' else max(0.001, min(0.01, p.dt * self.m / p.real_time_factor))
         self._timer = self.create_timer(period, self._tick, clock=steady_clock())
@@ -136,12 +152,37 @@ class PlantNode(Node):
 
     # ------------------------------------------------------------------------------ scheduling
     def graph_missing(self):
-        """The first missing endpoint of the lock-step graph, or None when it is complete."""
-        for name, kind, needed in GRAPH:
-            count = self.count_subscribers(name) if kind == 'sub' else self.count_publishers(name)
-            if count < needed:
-                return f'{"subscriber" if kind == "sub" else "publisher"} on {name} ({count}/{needed})'
+        """The first missing endpoint of the graph (loop nodes, then the recorder), or None when complete.
+
+        The loop's endpoints are counted without the recorder's: it subscribes to everything, so
+        counting it would call the graph complete before the sensors or the estimator are up.
+        """
+        p = self.params
+        if p.mode == 'lockstep' and p.wait_for_graph:
+            for name, kind, needed in GRAPH:
+                infos = (self.get_subscriptions_info_by_topic(name) if kind == 'sub'
+                         else self.get_publishers_info_by_topic(name))
+                count = sum(1 for info in infos if info.node_name != RECORDER_NODE)
+                if count < needed:
+                    return f'{"subscriber" if kind == "sub" else "publisher"} on {name} ({count}/{needed})'
+        if p.wait_for_recorder:
+            for name in RECORDED_LOOP:
+                if not any(info.node_name == RECORDER_NODE for info in self.get_subscriptions_info_by_topic(name)):
+                    return f'subscriber of the node {RECORDER_NODE!r} on {name} (wait_for_recorder)'
+            if self.recorder_unmatched != 0:
+                return (f'{RECORDER_NODE!r} status on {topics.DIAGNOSTICS} with unmatched_loop_topics=0 (last: '
+                        f'{self.recorder_unmatched}) (wait_for_recorder)')
         return None
+
+    def _on_diagnostics(self, msg):
+        for status in msg.status:
+            if status.name == RECORDER_NODE:
+                for pair in status.values:
+                    if pair.key == 'unmatched_loop_topics':
+                        try:
+                            self.recorder_unmatched = int(pair.value)
+                        except ValueError:
+                            pass
 
     def _tick(self):
         if self.done:
@@ -151,6 +192,9 @@ class PlantNode(Node):
             missing = self.graph_missing()
             if missing is None:
                 self.phase, self.phase_started = 'settle', now
+                if self._recorder_status_sub is not None:     # not needed any more: no per-second callbacks
+                    self.destroy_subscription(self._recorder_status_sub)
+                    self._recorder_status_sub = None
             elif now - self.phase_started > self.params.graph_timeout_s:
                 self._fail(f'the graph is incomplete after graph_timeout_s={self.params.graph_timeout_s:g} s: '
                            f'no {missing}')

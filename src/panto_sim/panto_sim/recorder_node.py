@@ -16,8 +16,17 @@
   through :func:`~panto_msgs_py.recording.install_finalizer`, then stop the node.
 * Readiness: once every subscription exists the node logs ``recording N topics to PATH`` and, when
   ``ready_file`` is set, writes that file (its content is the output path): scripts wait for it.
-* ``idle_timeout_s`` > 0: after the first message, stop cleanly once no message has come for that
-  many wall-clock seconds (a script can then simply wait for the recorder to exit).
+* Matching: a loop topic (volatile, stamped: every topic but the gain and ``/diagnostics``) loses
+  whatever its writer sends before this node has discovered that writer, and discovery between two
+  processes can lag the rest of the graph by a second on a busy machine. So the node reports on
+  ``/diagnostics`` (status ``recorder``, key ``unmatched_loop_topics``) how many of its loop
+  subscriptions have no matched publisher yet, at every change and once a second until the first
+  loop message; the plant's ``wait_for_recorder`` waits for 0 before step 0. (The file holds these
+  statuses too, as every ``/diagnostics`` message.)
+* ``idle_timeout_s`` > 0: after the first stamped loop message, stop cleanly once none has come
+  for that many wall-clock seconds (a script can then simply wait for the recorder to exit and
+  so lose nothing still queued). ``/diagnostics`` (once a second from every node, run or not) and
+  the one-shot gain (published long before step 0) neither start nor extend that wait.
 """
 import dataclasses
 import json
@@ -31,7 +40,7 @@ from rclpy.node import Node
 from panto_msgs_py import topics
 from panto_msgs_py.errors import PantoInputError
 from panto_msgs_py.mcap_schemas import leading_stamp_ns
-from panto_msgs_py.node_support import ScenarioParameters, default_use_sim_time, run_node, steady_clock
+from panto_msgs_py.node_support import RECORDER_NODE, ScenarioParameters, default_use_sim_time, run_node, steady_clock
 from panto_msgs_py.param_schema import REQUIRED, declare_from_dataclass, param_field
 
 READY_LOG = 'recording'
@@ -50,8 +59,9 @@ class RecorderParameters(ScenarioParameters):
                                         's', 0.01, 3600.0, read_only=True)
     ready_file: str = param_field('', 'written once all subscriptions exist (for scripts); empty = none',
                                   read_only=True)
-    idle_timeout_s: float = param_field(0.0, 'stop cleanly after this long without a message (after the first); '
-                                             '0 = run until SIGINT/SIGTERM', 's', 0.0, 86400.0, read_only=True)
+    idle_timeout_s: float = param_field(0.0, 'stop cleanly after this long without a loop message (after the first; '
+                                             '/diagnostics and the gain do not count); 0 = run until SIGINT/SIGTERM',
+                                        's', 0.0, 86400.0, read_only=True)
     analysis_spans: int = param_field(2, 'spans of the EN 50318 analysis section stored in the metadata', '', 1,
                                       400, read_only=True)
 
@@ -89,7 +99,7 @@ class RecorderNode(Node):
     """
 
     def __init__(self, install_signal_handlers=True, **node_options):
-        super().__init__('recorder', **node_options)
+        super().__init__(RECORDER_NODE, **node_options)
         self.params = p = declare_from_dataclass(self, RecorderParameters)
         default_use_sim_time(self)
         from panto_msgs_py.recording import RunRecorder, install_finalizer
@@ -118,6 +128,13 @@ class RecorderNode(Node):
             self._raw_subscriptions.append(self.create_subscription(spec.msg_class(), spec.name, callback,
                                                                 spec.qos_profile(), raw=True))
         self.topics = [topics.topic_spec(name).name for name in wanted]
+        self._loop_subscriptions = [sub for sub, name in zip(self._raw_subscriptions, self.topics)
+                                    if name != topics.DIAGNOSTICS and topics.TOPICS[name].qos.durability == 'volatile']
+        self.unmatched_loop_topics = None
+        spec = topics.TOPICS[topics.DIAGNOSTICS]
+        self._status_pub = self.create_publisher(spec.msg_class(), topics.DIAGNOSTICS, spec.qos_profile())
+        self._match_timer = self.create_timer(0.05, self._check_matched, clock=steady_clock())
+        self._status_timer = self.create_timer(1.0, self._repeat_status, clock=steady_clock())
         self._flush_timer = self.create_timer(p.flush_period_s, self.recorder.flush, clock=steady_clock())
         if p.idle_timeout_s > 0.0:
             self._idle_timer = self.create_timer(min(0.1, p.idle_timeout_s), self._check_idle, clock=steady_clock())
@@ -131,6 +148,7 @@ class RecorderNode(Node):
 
     def _writer_for(self, topic):
         write = self.recorder.write_cdr
+        counts_as_activity = topic != topics.DIAGNOSTICS
 
         def on_message(data):
             try:
@@ -138,7 +156,8 @@ class RecorderNode(Node):
             except ValueError:
                 return
             write(topic, data, stamp)
-            self._seen()
+            if counts_as_activity:
+                self._seen()
         return on_message
 
     def _on_gain(self, data):
@@ -150,13 +169,38 @@ class RecorderNode(Node):
             self.gain = gain_from_msg(deserialize_message(data, Float64MultiArray))
         except Exception:        # noqa: BLE001  a malformed gain is still recorded as it came
             self.gain = None
-        self._seen()
 
     def _seen(self):
         now = time.monotonic()
         if self.first_message_wall is None:
             self.first_message_wall = now
         self.last_message_wall = now
+
+    def _check_matched(self):
+        unmatched = [sub.topic_name for sub in self._loop_subscriptions if sub.get_publisher_count() == 0]
+        if len(unmatched) != self.unmatched_loop_topics:
+            if not unmatched:
+                self.get_logger().info(f'a publisher matched on each of the {len(self._loop_subscriptions)} loop topics')
+            self.unmatched_loop_topics = len(unmatched)
+            self._unmatched_names = unmatched
+            self._publish_status()
+
+    def _repeat_status(self):
+        if self.first_message_wall is None:     # once the loop runs nobody waits for it: on change only
+            self._publish_status()
+
+    def _publish_status(self):
+        from panto_msgs_py.convert import diagnostic_counts_msg
+        if self.unmatched_loop_topics is None:
+            return
+        names = self._unmatched_names
+        message = 'recording' if not names else f'no publisher matched yet on {", ".join(names[:3])}' + (
+            f' and {len(names) - 3} more' if len(names) > 3 else '')
+        try:
+            self._status_pub.publish(diagnostic_counts_msg(self.get_clock().now().to_msg(), self.get_name(),
+                                                           {'unmatched_loop_topics': len(names)}, message))
+        except Exception:       # noqa: BLE001  context shutting down: the status is best effort
+            pass
 
     def _check_idle(self):
         if self.last_message_wall is not None and time.monotonic() - self.last_message_wall > self.params.idle_timeout_s:
