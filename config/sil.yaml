@@ -52,6 +52,8 @@ controller:
     dx_max: 0.01
     rho: 300.0
     washout_cutoff: 0.3
+    force_washout_cutoff: 0.1
+    threshold_decision_cutoff: 4.0
     threshold_u_s: 0.0
     threshold_u_h: 20.0
     threshold_u_l: -20.0

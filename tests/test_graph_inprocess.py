@@ -14,8 +14,8 @@ from panto_msgs_py.node_support import ScenarioParameters
 from panto_sim.closed_loop import LoopSettings, default_catenary_stiffness, run_closed_loop
 
 
-def _run(params, executor='single'):
-    graph = Graph(params, executor=executor)
+def _run(params, executor='single', node_params=None):
+    graph = Graph(params, node_params=node_params, executor=executor)
     try:
         assert graph.run(timeout_s=120.0), f'plant stopped at step {graph.plant.outputs.step}'
         steps = graph.plant.outputs.step
@@ -27,25 +27,45 @@ def _run(params, executor='single'):
         graph.close()
 
 
-def _offline(params, K, gamma, k_bar, steps):
+def _offline(params, K, gamma, k_bar, steps, controller_params=None):
     scenario = ScenarioParameters(**{k: v for k, v in params.items() if k in ScenarioParameters.__dataclass_fields__})
     plant = scenario.build_plant()
     # k_bar from the estimator node: the Eq. (9) least-squares fit is not bit-reproducible from one
     # call to the next (last-ulp differences), so the comparison takes the value the node used.
     assert k_bar == pytest.approx(default_catenary_stiffness(plant), rel=1e-9)
+    c = controller_params or {}
+    loop = {}
+    if scenario.threshold:
+        loop['thresholds_N'] = (c['threshold_u_s'], c['threshold_u_h'], c['threshold_u_l'])
+    for name, field in (('force_washout_cutoff', 'force_washout_cutoff_Hz'),
+                        ('threshold_decision_cutoff', 'threshold_decision_cutoff_Hz')):
+        if name in c:
+            loop[field] = c[name]
     settings = LoopSettings(catenary_stiffness_N_per_m=k_bar, K=K, gamma=gamma,
-                            control=scenario.control, seed=scenario.seed,
-                            control_period_steps=scenario.control_period_steps)
+                            control=scenario.control, seed=scenario.seed, threshold=scenario.threshold,
+                            control_period_steps=scenario.control_period_steps, **loop)
     return run_closed_loop(plant, settings, steps=steps)
 
 
-@pytest.mark.parametrize('period', [1, 4])
-def test_lockstep_graph_equals_offline_loop(period):
-    params = dict(SCENARIO, distance_m=40.0, control_period_steps=period)
-    graph, steps = _run(params)
+# Thresholding on, every controller setting off its default (thresholds as parameters), the same
+# values in the graph (controller node parameters) and offline (LoopSettings).
+THRESHOLDED = {'threshold_u_s': 2.0, 'threshold_u_h': 15.0, 'threshold_u_l': -12.0,
+               'force_washout_cutoff': 0.25, 'threshold_decision_cutoff': 6.0}
+
+
+@pytest.mark.parametrize('period,threshold', [(1, False), (4, False), (1, True)],
+                         ids=['period1', 'period4', 'thresholded'])
+def test_lockstep_graph_equals_offline_loop(period, threshold):
+    params = dict(SCENARIO, distance_m=40.0, control_period_steps=period, threshold=threshold)
+    controller_params = THRESHOLDED if threshold else {}
+    graph, steps = _run(params, node_params={'controller': controller_params})
     controller = graph.nodes['controller']
     assert graph.plant.exit_code == 0 and steps == graph.plant.last_step
-    offline = _offline(params, controller.K, controller.gamma, graph.nodes['estimator'].catenary_stiffness_N_per_m, steps)
+    if threshold:
+        assert controller.settings.force_washout_cutoff_Hz == 0.25
+        assert controller.settings.threshold_decision_cutoff_Hz == 6.0
+    offline = _offline(params, controller.K, controller.gamma, graph.nodes['estimator'].catenary_stiffness_N_per_m, steps,
+                       controller_params)
     observed = graph.observer
     dt_ns = graph.plant.dt_ns
     n = steps + 1
@@ -65,6 +85,8 @@ def test_lockstep_graph_equals_offline_loop(period):
     np.testing.assert_array_equal(applied, offline.applied_force_N)
     assert len(observed.data[topics.DISPLACEMENT]) == len(control_steps)   # sensors draw at control instants only
     assert np.any(commands != 0.0)
+    if threshold:        # Eq. (25): only the two levels, and both of them
+        assert set(np.unique(commands)) == {THRESHOLDED['threshold_u_h'], THRESHOLDED['threshold_u_l']}
     assert all(v == 0 for v in graph.plant.diag.counts.values())
 
 

@@ -53,6 +53,10 @@ def _run(script, *ros_args):
      'sensors: error: sensor_noise_std=-1.0 m is outside the allowed range [0, 1] m'),
     ('panto-controller', ['-p', 'stale_after_periods:=1'],
      'controller: error: stale_after_periods=1 is outside the allowed range [2, 1e+06]'),
+    ('panto-controller', ['-p', 'force_washout_cutoff:=9.0'],
+     'controller: error: force_washout_cutoff=9.0 Hz is outside the allowed range [0, 5] Hz'),
+    ('panto-controller', ['-p', 'threshold_decision_cutoff:=-1.0'],
+     'controller: error: threshold_decision_cutoff=-1.0 Hz is outside the allowed range [0, 100] Hz'),
     ('panto-estimator', ['-p', 'spans:=2'],
      'estimator: error: spans=2 is outside the allowed range [3, 400]'),
 ])

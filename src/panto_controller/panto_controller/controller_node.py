@@ -44,6 +44,12 @@ class ControllerParameters(ScenarioParameters):
                              read_only=True, low_open=True)
     washout_cutoff: float = param_field(_LOOP['washout_cutoff_Hz'], 'cutoff of the displacement washout x_op', 'Hz', 0.0, 5.0,
                                         read_only=True)
+    force_washout_cutoff: float = param_field(_LOOP['force_washout_cutoff_Hz'], 'cutoff of the force washout '
+                                              'u <- u - LP(u), which keeps the mean contact force at F_l; 0 = off',
+                                              'Hz', 0.0, 5.0, read_only=True)
+    threshold_decision_cutoff: float = param_field(_LOOP['threshold_decision_cutoff_Hz'], 'Eq. (25) decides on u '
+                                                   'low-passed at this cutoff (against chatter on estimator noise); '
+                                                   '0 = the literal Eq. (25)', 'Hz', 0.0, 100.0, read_only=True)
     threshold_u_s: float = param_field(0.0, 'Eq. (25) switching threshold u_s', 'N', -1e5, 1e5, read_only=True)
     threshold_u_h: float = param_field(20.0, 'Eq. (25) force above u_s', 'N', -1e5, 1e5, read_only=True)
     threshold_u_l: float = param_field(-20.0, 'Eq. (25) force at or below u_s (also the stale fallback)', 'N',
@@ -90,6 +96,8 @@ class ControllerNode(Node):
         self.settings = LoopSettings(catenary_stiffness_N_per_m=k_bar, K=self.K, gamma=self.gamma,
                                      control=p.control, threshold=p.threshold, thresholds_N=thresholds,
                                      u_max_N=p.u_max, washout_cutoff_Hz=p.washout_cutoff,
+                                     force_washout_cutoff_Hz=p.force_washout_cutoff,
+                                     threshold_decision_cutoff_Hz=p.threshold_decision_cutoff,
                                      control_period_steps=p.control_period_steps, seed=p.seed)
         self.stage = ControllerStage(self.settings, p.control_dt_s)
         self.passive_force_N = p.threshold_u_l if (p.control and p.threshold) else 0.0
