@@ -73,3 +73,51 @@ def test_bad_value_in_params_file_is_refused(tmp_path):
     result = _run('panto-controller', '--params-file', str(SIL), '--params-file', str(bad))
     assert result.returncode == 2
     assert result.stderr.strip() == ('controller: error: threshold_u_h=-50.0 N must be >= threshold_u_l=-20.0 N')
+
+
+# A misspelled key: rclpy would ignore it and run on the default, so every node refuses it.
+MISSPELLED = {'panto-plant': ('plant', 'distance', 'distance_m'),
+              'panto-sensors': ('sensors', 'sensor_noise', 'sensor_noise_std'),
+              'panto-estimator': ('estimator', 'filter_alfa', 'filter_alpha'),
+              'panto-controller': ('controller', 'stale_after_period', 'stale_after_periods'),
+              'panto-recorder': ('recorder', 'flush_period', 'flush_period_s'),
+              'panto-replay': ('replay', 'wait_timeout', 'wait_timeout_s')}
+
+
+@pytest.mark.parametrize('script', sorted(MISSPELLED))
+def test_unknown_key_in_the_nodes_own_block_is_refused(script, tmp_path):
+    node, key, meant = MISSPELLED[script]
+    user = tmp_path / 'user.yaml'
+    other = 'plant' if node != 'plant' else 'controller'
+    # another node's block (even a wrong one) and a /** key only another node declares pass (checked first)
+    user.write_text(f'/**:\n  ros__parameters:\n    force_timeout_s: 2.0\n'
+                    f'{other}:\n  ros__parameters:\n    bogus: 8.0\n'
+                    f'{node}:\n  ros__parameters:\n    {key}: 1.0\n')
+    required = ['-p', f'recorder:output:={tmp_path / "x.mcap"}', '-p', f'replay:input:={tmp_path / "missing.mcap"}']
+    result = _run(script, '--params-file', str(SIL), '--params-file', str(user), *required)
+    assert result.returncode == 2, result.stderr
+    assert result.stderr.strip().splitlines()[-1] == (
+        f"{node}: error: unknown parameter '{key}' in {user} (block /{node}); did you mean '{meant}'?")
+
+
+@pytest.mark.parametrize('args,where', [
+    (['--params-file', 'WILD'], 'WILD (block /**)'),
+    (['-p', 'sped:=300.0'], '-p sped:=300.0'),
+])
+def test_wildcard_key_no_panto_node_declares_is_refused(args, where, tmp_path):
+    wild = tmp_path / 'wild.yaml'
+    wild.write_text('/**:\n  ros__parameters:\n    sped: 300.0\n')
+    args = [str(wild) if a == 'WILD' else a for a in args]
+    result = _run('panto-sensors', '--params-file', str(SIL), *args)
+    assert result.returncode == 2
+    assert result.stderr.strip() == (f"sensors: error: unknown parameter 'sped' in {where.replace('WILD', str(wild))}, "
+                                     "which no panto node declares; did you mean 'speed'?")
+
+
+def test_every_node_schema_is_known_to_the_wildcard_check():
+    from panto_msgs_py.node_support import panto_parameter_names
+    from panto_sim.recorder_node import RecorderParameters
+    from panto_sim.replay_node import ReplayParameters
+    names = panto_parameter_names()
+    for cls in list(SCHEMAS.values()) + [RecorderParameters, ReplayParameters]:
+        assert {spec.name for spec in parameter_specs(cls)} <= names, cls.__name__

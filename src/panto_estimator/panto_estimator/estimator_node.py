@@ -16,9 +16,9 @@ import numpy as np
 from rclpy.node import Node
 
 from panto_msgs_py import convert, topics
-from panto_msgs_py.node_support import (say, Diagnostics, ScenarioParameters, check_dt_ns, default_use_sim_time, run_node,
-                                        steady_clock)
-from panto_msgs_py.param_schema import declare_from_dataclass, param_field
+from panto_msgs_py.node_support import (say, Diagnostics, ScenarioParameters, check_dt_ns, declare_node_parameters,
+                                        default_use_sim_time, run_node, steady_clock)
+from panto_msgs_py.param_schema import param_field
 
 BUFFER_LIMIT = 1000
 
@@ -47,7 +47,7 @@ class EstimatorParameters(ScenarioParameters):
 class EstimatorNode(Node):
     def __init__(self, **node_options):
         super().__init__('estimator', **node_options)
-        self.params = p = declare_from_dataclass(self, EstimatorParameters)
+        self.params = p = declare_node_parameters(self, EstimatorParameters)
         default_use_sim_time(self)
         from panto_sim.closed_loop import EstimatorStage, LoopSettings
         self.dt_ns = check_dt_ns(p)

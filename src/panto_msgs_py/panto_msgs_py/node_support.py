@@ -7,10 +7,12 @@
   node (a node-specific key would beat a ``-p``: ros2-tooling.md, section 7).
 * :func:`run_node`: ``rclpy.init(args=args)``, build, a ``spin_once`` loop until the node says it
   is done, ``except (KeyboardInterrupt, ExternalShutdownException)``, ``finally`` summary, destroy,
-  ``rclpy.try_shutdown()``. A bad parameter is one line on stderr and exit status 2.
+  ``rclpy.try_shutdown()``. A bad parameter is one line on stderr and exit status 2, and so is an
+  override on the command line that the node does not declare (:func:`refuse_unknown_overrides`).
 * :class:`Diagnostics`: counts of dropped / late / stale inputs, published on ``/diagnostics``
   whenever a count changes (and once a wall-clock second), logged once per reason, summed up at exit.
 """
+import contextlib
 import dataclasses
 import sys
 import time
@@ -165,6 +167,62 @@ def make_executor(kind, context):
     return SingleThreadedExecutor(context=context)
 
 
+# Every panto node's parameter dataclass: a /** key none of them declares is a mistake.
+PANTO_PARAMETER_CLASSES = (('panto_sim.plant_node', 'PlantParameters'), ('panto_sim.sensor_node', 'SensorParameters'),
+                           ('panto_estimator.estimator_node', 'EstimatorParameters'),
+                           ('panto_controller.controller_node', 'ControllerParameters'),
+                           ('panto_sim.recorder_node', 'RecorderParameters'),
+                           ('panto_sim.replay_node', 'ReplayParameters'))
+
+
+def panto_parameter_names():
+    """The parameter names any panto node declares (imports the node modules: call it lazily)."""
+    import importlib
+
+    from panto_msgs_py.param_schema import parameter_specs
+    names = set()
+    for module, cls in PANTO_PARAMETER_CLASSES:
+        names.update(spec.name for spec in parameter_specs(getattr(importlib.import_module(module), cls)))
+    return names
+
+
+_COMMAND_LINE = []      # the argv of the node being built by run_node (empty: built in-process, e.g. a test)
+
+
+@contextlib.contextmanager
+def command_line(argv):
+    """While a node is built from this ``argv``, :func:`declare_node_parameters` checks its overrides."""
+    _COMMAND_LINE.append(list(argv or []))
+    try:
+        yield
+    finally:
+        _COMMAND_LINE.pop()
+
+
+def refuse_unknown_overrides(node, argv):
+    """Raise :class:`PantoInputError` for a command-line override ``node`` does not declare.
+
+    rclpy ignores a parameter nobody declares, so ``sped: 300.0`` in a user's params file would
+    silently run at the default speed. A key in this node's own block (or ``-p node:key:=``) must
+    be declared by this node; a ``/**`` key (or ``-p key:=``) by at least one panto node.
+    """
+    from panto_msgs_py.param_schema import check_command_line_overrides
+    declared = node.list_parameters([], 0).names
+    check_command_line_overrides(argv, node.get_fully_qualified_name(), declared, panto_parameter_names)
+
+
+def declare_node_parameters(node, cls):
+    """``declare_from_dataclass(node, cls)``, then (under :func:`command_line`) the unknown-override check.
+
+    Both run before the node builds anything expensive, so a refused parameter costs no start-up.
+    """
+    from panto_msgs_py.param_schema import declare_from_dataclass
+    params = declare_from_dataclass(node, cls)
+    if _COMMAND_LINE:
+        refuse_unknown_overrides(node, _COMMAND_LINE[-1])
+    return params
+
+
 def run_node(node_class, args=None, prog=None):
     """The Jazzy ``main()`` shape around ``node_class(context=...)``; returns the exit status.
 
@@ -186,7 +244,8 @@ def run_node(node_class, args=None, prog=None):
     status = 0
     try:
         try:
-            node = node_class()
+            with command_line(argv):
+                node = node_class()
         except PantoInputError as error:
             print(f'{prog}: error: {error}', file=sys.stderr)
             return EXIT_BAD_INPUT

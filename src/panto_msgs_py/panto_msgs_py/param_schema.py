@@ -14,6 +14,10 @@ dotted group (``pantograph.name``). Supported types: ``float, int, bool, str`` a
   ``ros__parameters`` block with the same checks, for the offline runner and the tests.
 * :func:`yaml_keys_match` fails on a key that is not a declared field: rclpy ignores those
   silently, so a misspelled key would otherwise go unnoticed.
+* :func:`check_command_line_overrides` does the same for a node's own command line: every key of
+  a ``--params-file`` block (or ``-p node:name:=``) that names this node must be declared by it;
+  a ``/**`` key (or a plain ``-p name:=``) may be meant for another node, so it is refused only
+  when no panto node declares it.
 
 ROS types are strict, and so is this module: a float parameter written ``7`` (an integer) is
 refused with the hint to write ``7.0``, both from YAML files and from ``-p name:=7``.
@@ -22,6 +26,7 @@ import array
 import dataclasses
 import difflib
 import math
+import re
 import typing
 
 from panto_msgs_py.errors import PantoInputError
@@ -241,10 +246,11 @@ def flatten_mapping(mapping, prefix=''):
     return flat
 
 
-def _unknown_key_error(where, key, known):
+def _unknown_key_error(where, key, known, source=''):
     close = difflib.get_close_matches(key, sorted(known), n=1)
     hint = f"; did you mean '{close[0]}'?" if close else ''
-    return PantoInputError(f"{where}unknown parameter '{key}'{hint}")
+    source = f' in {source}' if source else ''
+    return PantoInputError(f"{where}unknown parameter '{key}'{source}{hint}")
 
 
 def from_mapping(cls, mapping, where=''):
@@ -413,3 +419,107 @@ def declare_from_dataclass(node, cls, prefix=''):
             value = spec.default
         values[spec.path] = check_value(named, list(value) if isinstance(value, array.array) else value)
     return _build(cls, values)
+
+
+# ------------------------------------------------------------------- command-line overrides
+
+_ROS_FLAGS_WITH_VALUE = frozenset({'-p', '--param', '-r', '--remap', '--params-file', '--log-level',
+                                   '--log-config-file', '--log-file-name', '-e', '--enclave'})
+
+
+def _is_builtin(name):
+    return name in _ROS_BUILTIN_PARAMETERS or name.startswith('qos_overrides.')
+
+
+def _yaml_blocks(data, path=()):
+    """``(node pattern, {dotted name: value})`` of each ``ros__parameters`` block of a params file.
+
+    As rcl reads it: the keys above ``ros__parameters`` join into the node name (``robot1: plant_b:``
+    is ``/robot1/plant_b``), so ``/**``, ``plant`` and ``/ns/plant`` are all patterns.
+    """
+    if not isinstance(data, dict):
+        return
+    for key, value in data.items():
+        if key == 'ros__parameters':
+            pattern = '/' + '/'.join(str(part).strip('/') for part in path)
+            yield pattern, flatten_mapping(value) if isinstance(value, dict) else {}
+        elif isinstance(value, dict):
+            yield from _yaml_blocks(value, path + (key,))
+
+
+def command_line_overrides(argv):
+    """The parameter overrides in the ``--ros-args`` of ``argv``, in order: ``[(where, pattern, names)]``.
+
+    ``--params-file PATH`` gives one entry per node block of the file (``where`` = ``PATH (block
+    /**)``); ``-p name:=v`` has the pattern ``/**`` (rcl applies it to every node) and
+    ``-p node:name:=v`` the node's. A file that does not parse is skipped: rcl has already read it.
+    """
+    import yaml
+    found = []
+    in_ros = False
+    tokens = list(argv or [])
+    i = 0
+    while i < len(tokens):
+        token = tokens[i]
+        if token == '--ros-args':
+            in_ros = True
+        elif token == '--':
+            in_ros = False
+        elif in_ros and token in _ROS_FLAGS_WITH_VALUE and i + 1 < len(tokens):
+            value = tokens[i + 1]
+            i += 1
+            if token == '--params-file':
+                try:
+                    with open(value, encoding='utf-8') as stream:
+                        data = yaml.safe_load(stream)
+                except (OSError, yaml.YAMLError):
+                    data = None
+                for pattern, names in _yaml_blocks(data):
+                    found.append((f'{value} (block {pattern})', pattern, sorted(names)))
+            elif token in ('-p', '--param') and ':=' in value:
+                target, _, _ = value.partition(':=')
+                node, _, name = target.rpartition(':')
+                pattern = '/' + node.strip('/') if node else '/**'
+                found.append((f'-p {value}', pattern, [name]))
+        i += 1
+    return found
+
+
+def node_pattern_matches(pattern, fully_qualified_name):
+    """Does an rcl node-name pattern (``/**``, ``/*/plant``, ``/ns/plant``) match ``/ns/plant``?"""
+    regex = ''
+    for token in pattern.strip('/').split('/'):
+        if token == '**':
+            regex += '(?:/[^/]+)*'
+        elif token == '*':
+            regex += '/[^/]+'
+        else:
+            regex += '/' + re.escape(token)
+    return re.fullmatch(regex or '/', fully_qualified_name) is not None
+
+
+def _names_a_node(pattern):
+    """A block for one node by name (``plant``, ``/**/plant``), not a wildcard for all (``/**``)."""
+    return pattern.rstrip('/').rsplit('/', 1)[-1] not in ('*', '**', '')
+
+
+def check_command_line_overrides(argv, fully_qualified_name, declared, known_anywhere):
+    """Refuse an override this node would silently ignore: raise one :class:`PantoInputError` line.
+
+    ``declared``: the names this node declared; ``known_anywhere``: a callable returning the names
+    any panto node declares (only called when a wildcard key is not ``declared`` here).
+    """
+    declared = set(declared)
+    anywhere = None
+    for where, pattern, names in command_line_overrides(argv):
+        if not node_pattern_matches(pattern, fully_qualified_name):
+            continue                       # another node's block: that node checks it
+        for name in names:
+            if name in declared or _is_builtin(name):
+                continue
+            if _names_a_node(pattern):
+                raise _unknown_key_error('', name, declared - _ROS_BUILTIN_PARAMETERS, where)
+            if anywhere is None:
+                anywhere = set(known_anywhere())
+            if name not in anywhere:
+                raise _unknown_key_error('', name, anywhere, f'{where}, which no panto node declares')

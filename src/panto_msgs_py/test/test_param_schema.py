@@ -174,3 +174,67 @@ def test_unsupported_field_type_is_a_programming_error():
         impedance: complex = param_field(1j, 'a complex number')
     with pytest.raises(TypeError, match='not supported'):
         parameter_specs(Bad)
+
+
+# ------------------------------------------------------------------- command-line overrides
+
+def _demo_names():
+    return {spec.name for spec in parameter_specs(DemoParameters)} | {'use_sim_time'}
+
+
+def test_command_line_overrides_read_files_and_p_flags_as_rcl_does(tmp_path):
+    from panto_msgs_py.param_schema import command_line_overrides, node_pattern_matches
+    params = tmp_path / 'p.yaml'
+    params.write_text('/**:\n  ros__parameters: {speed: 1.0}\n'
+                      'robot1:\n  demo:\n    ros__parameters:\n      pantograph: {nmae: x}\n'
+                      '/other:\n  ros__parameters: {steps: 3}\n')
+    argv = ['demo', '--flag', '-p', 'not:ros', '--ros-args', '-r', '__ns:=/robot1', '--params-file', str(params),
+            '-p', 'sped:=2.0', '--param', 'demo:mode:=lockstep', '--', '-p', 'x:=1']
+    assert command_line_overrides(argv) == [
+        (f'{params} (block /**)', '/**', ['speed']),
+        (f'{params} (block /robot1/demo)', '/robot1/demo', ['pantograph.nmae']),
+        (f'{params} (block /other)', '/other', ['steps']),
+        ('-p sped:=2.0', '/**', ['sped']),
+        ('-p demo:mode:=lockstep', '/demo', ['mode'])]
+    assert node_pattern_matches('/**', '/robot1/demo') and node_pattern_matches('/**/demo', '/demo')
+    assert node_pattern_matches('/*/demo', '/robot1/demo') and not node_pattern_matches('/*/demo', '/demo')
+    assert not node_pattern_matches('/demo', '/robot1/demo') and not node_pattern_matches('/other', '/demo')
+
+
+@pytest.mark.parametrize('text,node,line', [
+    ('demo:\n  ros__parameters: {sped: 300.0}\n', '/demo',
+     "unknown parameter 'sped' in {path} (block /demo); did you mean 'speed'?"),
+    ('/**/demo:\n  ros__parameters:\n    pantograph: {nmae: x}\n', '/ns/demo',
+     "unknown parameter 'pantograph.nmae' in {path} (block /**/demo); did you mean 'pantograph.name'?"),
+    ('/**:\n  ros__parameters: {sped: 300.0}\n', '/demo',
+     "unknown parameter 'sped' in {path} (block /**), which no panto node declares; did you mean 'speed'?"),
+])
+def test_unknown_override_is_refused_with_a_suggestion(tmp_path, text, node, line):
+    from panto_msgs_py.param_schema import check_command_line_overrides
+    path = tmp_path / 'user.yaml'
+    path.write_text(text)
+    with pytest.raises(PantoInputError) as caught:
+        check_command_line_overrides(['x', '--ros-args', '--params-file', str(path)], node, _demo_names(),
+                                     lambda: _demo_names() | {'noise'})
+    assert str(caught.value) == line.format(path=path)
+
+
+def test_wildcard_keys_of_other_nodes_and_other_blocks_pass(tmp_path):
+    from panto_msgs_py.param_schema import check_command_line_overrides
+    path = tmp_path / 'user.yaml'
+    path.write_text('/**:\n  ros__parameters: {noise: 0.1, use_sim_time: true, qos_overrides./x.publisher.depth: 5}\n'
+                    'sensors:\n  ros__parameters: {nosie: 0.1}\n')   # the sensors' own check refuses that one
+    asked = []
+
+    def anywhere():
+        asked.append(1)
+        return _demo_names() | {'noise'}
+    check_command_line_overrides(['x', '--ros-args', '--params-file', str(path), '-p', 'sensors:x:=1'], '/demo',
+                                 _demo_names(), anywhere)
+    assert asked == [1]                 # the other nodes' names are looked up once, only when needed
+    with pytest.raises(PantoInputError, match=r"unknown parameter 'nosie' in .* \(block /sensors\); did you mean "
+                                              r"'noise'\?"):
+        check_command_line_overrides(['x', '--ros-args', '--params-file', str(path)], '/sensors', {'noise'}, anywhere)
+    with pytest.raises(PantoInputError, match=r"^unknown parameter 'sped' in -p sped:=1.0, which no panto node "
+                                              r"declares; did you mean 'speed'\?$"):
+        check_command_line_overrides(['x', '--ros-args', '-p', 'sped:=1.0'], '/demo', _demo_names(), anywhere)

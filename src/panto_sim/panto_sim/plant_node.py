@@ -38,8 +38,9 @@ from rclpy.node import Node
 
 from panto_msgs_py import convert, topics
 from panto_msgs_py.node_support import (say, EXIT_FAILURE, RECORDER_NODE, Diagnostics, ScenarioParameters,
-                                        check_dt_ns, default_use_sim_time, run_node, steady_clock)
-from panto_msgs_py.param_schema import declare_from_dataclass, param_field
+                                        check_dt_ns, declare_node_parameters, default_use_sim_time, run_node,
+                                        steady_clock)
+from panto_msgs_py.param_schema import param_field
 
 GRAPH = ((topics.PANTOGRAPH_STATE, 'sub', 1), (topics.DISPLACEMENT, 'sub', 1), (topics.ESTIMATOR_STATE, 'sub', 1),
          (topics.ACTUATOR_FORCE, 'pub', 1), (topics.ACTUATOR_FORCE, 'sub', 2))
@@ -92,7 +93,7 @@ class PlantNode(Node):
 
     def __init__(self, **node_options):
         super().__init__('plant', **node_options)
-        self.params = p = declare_from_dataclass(self, PlantParameters)
+        self.params = p = declare_node_parameters(self, PlantParameters)
         default_use_sim_time(self)
         self.dt_ns = check_dt_ns(p)
         from panto_sim.closed_loop import ActuatorStage

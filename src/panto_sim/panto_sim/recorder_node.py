@@ -40,8 +40,9 @@ from rclpy.node import Node
 from panto_msgs_py import topics
 from panto_msgs_py.errors import PantoInputError
 from panto_msgs_py.mcap_schemas import leading_stamp_ns
-from panto_msgs_py.node_support import RECORDER_NODE, ScenarioParameters, default_use_sim_time, run_node, steady_clock
-from panto_msgs_py.param_schema import REQUIRED, declare_from_dataclass, param_field
+from panto_msgs_py.node_support import (RECORDER_NODE, ScenarioParameters, declare_node_parameters, default_use_sim_time,
+                                        run_node, steady_clock)
+from panto_msgs_py.param_schema import REQUIRED, param_field
 
 READY_LOG = 'recording'
 
@@ -100,7 +101,7 @@ class RecorderNode(Node):
 
     def __init__(self, install_signal_handlers=True, **node_options):
         super().__init__(RECORDER_NODE, **node_options)
-        self.params = p = declare_from_dataclass(self, RecorderParameters)
+        self.params = p = declare_node_parameters(self, RecorderParameters)
         default_use_sim_time(self)
         from panto_msgs_py.recording import RunRecorder, install_finalizer
         wanted = list(p.topics) or list(topics.TOPICS)

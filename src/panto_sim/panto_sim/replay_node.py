@@ -29,7 +29,8 @@ from rclpy.node import Node
 
 from panto_msgs_py import topics
 from panto_msgs_py.errors import PantoInputError
-from panto_msgs_py.param_schema import REQUIRED, declare_from_dataclass, param_field
+from panto_msgs_py.node_support import declare_node_parameters
+from panto_msgs_py.param_schema import REQUIRED, param_field
 
 
 @dataclasses.dataclass(frozen=True)
@@ -95,7 +96,7 @@ class ReplayNode(Node):
 
     def __init__(self, **node_options):
         super().__init__('replay', **node_options)
-        self.params = p = declare_from_dataclass(self, ReplayParameters)
+        self.params = p = declare_node_parameters(self, ReplayParameters)
         if not os.path.isfile(p.input):
             raise PantoInputError(f'input={p.input!r}: no such file')
         for name in list(p.topics) + [n for n in (p.wait_for, p.wait_after) if n]:
@@ -236,16 +237,18 @@ def main(args=None):
     from rclpy.executors import ExternalShutdownException
 
     from panto_msgs_py.errors import EXIT_BAD_INPUT
-    from panto_msgs_py.node_support import make_executor
+    from panto_msgs_py.node_support import command_line, make_executor
+    argv = sys.argv if args is None else args
     try:
-        rclpy.init(args=sys.argv if args is None else args)
+        rclpy.init(args=argv)
     except Exception as error:       # noqa: BLE001
         print(f'replay: error: {" ".join(str(error).split())}', file=sys.stderr)
         sys.exit(EXIT_BAD_INPUT)
     node, status = None, 0
     try:
         try:
-            node = ReplayNode()
+            with command_line(argv):
+                node = ReplayNode()
         except PantoInputError as error:
             print(f'replay: error: {error}', file=sys.stderr)
             status = EXIT_BAD_INPUT

@@ -12,8 +12,9 @@ import sys
 from rclpy.node import Node
 
 from panto_msgs_py import convert, topics
-from panto_msgs_py.node_support import say, Diagnostics, ScenarioParameters, check_dt_ns, default_use_sim_time, run_node
-from panto_msgs_py.param_schema import declare_from_dataclass, param_field
+from panto_msgs_py.node_support import (say, Diagnostics, ScenarioParameters, check_dt_ns, declare_node_parameters,
+                                        default_use_sim_time, run_node)
+from panto_msgs_py.param_schema import param_field
 
 
 # Defaults come from LoopSettings, so the node and run_closed_loop can never drift apart.
@@ -32,7 +33,7 @@ class SensorParameters(ScenarioParameters):
 class SensorNode(Node):
     def __init__(self, **node_options):
         super().__init__('sensors', **node_options)
-        self.params = p = declare_from_dataclass(self, SensorParameters)
+        self.params = p = declare_node_parameters(self, SensorParameters)
         default_use_sim_time(self)
         from panto_sim.closed_loop import LoopSettings, SensorStage
         self.dt_ns = check_dt_ns(p)
