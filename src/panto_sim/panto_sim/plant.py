@@ -339,7 +339,7 @@ class Plant:
         safe_dofs = contact.safe_dofs
         load = np.zeros(self.catenary.dof_count)
         np.add.at(load, safe_dofs, shape * self.uplift_force_N)
-        u0 = _solve_static(self.catenary, load)
+        u0, _ = self.catenary.static_deflection(load)
         n = self.catenary.dof_count
         zeros = np.zeros(self.n_masses)
         self._initial_penetration = self.uplift_force_N / self.kc
@@ -659,23 +659,3 @@ class _Dropper:
     values_list: list
     effect: np.ndarray         # k_d (values[MW_i] - values[CW_i]): tension of every dropper i per unit correction
     effect_list: list
-
-
-def _solve_static(catenary, load, max_iterations=50):
-    """Static deviation under ``load`` with slack droppers resolved by fixed-point on the slack set."""
-    import scipy.sparse.linalg as spla
-    factor = spla.splu(catenary.K.tocsc())
-    kd = catenary.line.dropper_stiffness_N_per_m
-    cw, mw = catenary.dropper_cw, catenary.dropper_mw
-    u = factor.solve(load)
-    for _ in range(max_iterations):
-        tension = catenary.static.dropper_tension_N + kd * (u[mw] - u[cw])
-        correction = np.minimum(tension, 0.0)
-        total = load.copy()
-        np.add.at(total, mw, correction)
-        np.add.at(total, cw, -correction)
-        new_u = factor.solve(total)
-        if np.max(np.abs(new_u - u)) < 1e-14:
-            break
-        u = new_u
-    return u
