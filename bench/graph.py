@@ -1,13 +1,25 @@
 """Real-time factor of the 4-process SIL graph in lock-step at 1 kHz, and its per-step overhead
 against the rclpy 4-hop ring floor measured on the spot (same executor, same machine).
 
-    .venv/bin/python bench/graph.py [--distance 300] [--executors events single] [--loops 2000]
+    .venv/bin/python bench/graph.py [--distance 300] [--executors events single] [--loops 2000] [--repeat 3]
+                                    [--timing]
 
 Per executor it reports: the ring floor (median and p90 ms per 4-hop loop: relay processes that
 only forward one WrenchStamped), the graph's wall time per control step from the plant's summary
 (run_sil.sh --json, plant dt = control period = 1 ms), the offline compute per step of the same
 closed loop (run_closed_loop: plant step + sensors + filter + controller, no ROS), the overhead
 = graph - compute, and overhead / floor. Target: RTF >= 1 and overhead <= 1.5x the floor.
+``--repeat N`` measures N times (ring, then graph) and adds the range of each column: on this busy
+2-core machine single runs vary by 10-20 %. ``--timing`` runs the graph with ``PANTO_TIMING=1``
+and prints each node's per-callback and per-publish wall/CPU time and its process CPU
+(panto_msgs_py.node_support.CallbackTimer); ``PANTO_PROFILE_DIR=D`` in the environment writes a
+cProfile of each node's spin loop to ``D/<node>.prof``.
+
+What bounds it (2 vCPUs, EventsExecutor, 300 km/h, 1 ms step; docs in the report of this change):
+per step = 4 hops (publish, Fast DDS shared-memory delivery, two thread wake-ups, take; together
+the ring floor, 0.65-0.75 ms) + the compute on the critical path (plant step ~0.3 ms in the node,
+sensors, the estimator's Eq. 17 and the controller ~0.07 ms each). RTF >= 1 would need the whole
+step under 1 ms, which the floor plus the plant step alone already exceed.
 """
 import argparse
 import json
@@ -69,7 +81,7 @@ def ring_member(index, loops, executor_kind):
         try:
             while rclpy.ok():
                 executor.spin_once(timeout_sec=0.1)
-        except Exception:
+        except (KeyboardInterrupt, Exception):     # SIGINT from the lead: the end of the measurement
             pass
     node.destroy_node()
     rclpy.try_shutdown()
@@ -91,14 +103,20 @@ def ring_floor(executor_kind, loops, domain):
     return json.loads(lead.stdout.strip().splitlines()[-1])
 
 
-def graph_run(executor_kind, distance, domain):
+def graph_run(executor_kind, distance, domain, timing=False):
     env = dict(os.environ, PANTO_EXECUTOR=executor_kind)
     env.setdefault('ROS_LOG_DIR', '/tmp/roslog_c')
+    if timing:
+        env['PANTO_TIMING'] = '1'
     result = subprocess.run(['bash', str(REPO / 'scripts' / 'run_sil.sh'), '--speed', '300', '--spans', '12',
                              '--distance', str(distance), '--domain-id', str(domain), '--json'],
                             env=env, capture_output=True, text=True, timeout=900)
     if result.returncode:
         sys.exit(f'run_sil.sh failed ({result.returncode}): {result.stderr[-500:]}')
+    if timing:
+        for line in result.stderr.splitlines():
+            if line.startswith('[timing]') and '/parameter_events' not in line:
+                print(line)
     return json.loads(result.stdout.strip().splitlines()[-1])
 
 
@@ -123,6 +141,8 @@ def main():
     parser.add_argument('--executors', nargs='+', default=['events', 'single'], choices=['events', 'single'])
     parser.add_argument('--loops', type=int, default=2000)
     parser.add_argument('--domain', type=int, default=49)
+    parser.add_argument('--repeat', type=int, default=1, help='measurements per executor (ranges printed)')
+    parser.add_argument('--timing', action='store_true', help='per-node callback/publish timing (PANTO_TIMING=1)')
     parser.add_argument('--ring-member', type=int, default=None, help=argparse.SUPPRESS)
     parser.add_argument('--executor', default='events', help=argparse.SUPPRESS)
     args = parser.parse_args()
@@ -133,16 +153,22 @@ def main():
     print(f'offline closed loop (plant + stages, no ROS): {compute:.3f} ms/step')
     rows = []
     for kind in args.executors:
-        ring = ring_floor(kind, args.loops, args.domain)
-        summary = graph_run(kind, args.distance, args.domain)
-        per_step = 1e3 * summary['wall_s'] / summary['steps']
-        overhead = per_step - compute
-        rows.append((kind, ring['median_ms'], ring['p90_ms'], per_step, summary['real_time_factor'], overhead,
-                     overhead / ring['median_ms']))
+        for _ in range(args.repeat):
+            ring = ring_floor(kind, args.loops, args.domain)
+            summary = graph_run(kind, args.distance, args.domain, args.timing)
+            per_step = 1e3 * summary['wall_s'] / summary['steps']
+            overhead = per_step - compute
+            rows.append((kind, ring['median_ms'], ring['p90_ms'], per_step, summary['real_time_factor'], overhead,
+                         overhead / ring['median_ms']))
     print('| executor | ring 4-hop median ms | ring p90 ms | graph ms/step | RTF | overhead ms | overhead/floor |')
     print('|---|---|---|---|---|---|---|')
     for row in rows:
         print('| {} | {:.3f} | {:.3f} | {:.3f} | {:.3f} | {:.3f} | {:.2f} |'.format(*row))
+    if args.repeat > 1:
+        for kind in args.executors:
+            mine = [row[1:] for row in rows if row[0] == kind]
+            cells = [f'{min(column):.3f}-{max(column):.3f}' for column in zip(*mine)]
+            print(f'| {kind} (range of {len(mine)}) | ' + ' | '.join(cells) + ' |')
 
 
 if __name__ == '__main__':

@@ -99,3 +99,18 @@ def test_closed_loop_reduces_contact_force_deviation():
           f'reduction {100 * (1 - sigma_active / sigma_passive):.1f} %')
     assert sigma_active < 0.8 * sigma_passive
     assert not any(passive.observer.data[topics.ACTUATOR_FORCE].values())   # passive: 0 N every step
+
+
+def test_only_the_watchdog_takes_clock_and_every_node_keeps_sim_time():
+    """No loop node subscribes to /clock for its own clock (StampClock: the stamps it handles set it);
+    the controller's watchdog is the one /clock subscription. Each node's clock still reads sim time."""
+    graph = Graph(dict(SCENARIO, distance_m=5.0))
+    try:
+        assert graph.run(timeout_s=60.0)
+        end_ns = graph.plant.last_step * graph.plant.dt_ns
+        clocks = lambda: {name: node.get_clock().now().nanoseconds for name, node in graph.nodes.items()}  # noqa: E731
+        assert graph.spin(lambda: set(clocks().values()) == {end_ns}, 5.0), clocks()
+        assert [info.node_name for info in graph.plant.get_subscriptions_info_by_topic(topics.CLOCK)] == ['controller']
+        assert all(node.get_clock().ros_time_is_active for node in graph.nodes.values())
+    finally:
+        graph.close()

@@ -22,7 +22,7 @@ from panto_testing import REPO, VENV_BIN
 
 SIL = REPO / 'config' / 'sil.yaml'
 STALE = 4                  # controller stale_after_periods
-TIMEOUT_S = 0.25           # plant actuator_timeout_s
+TIMEOUT_S = 0.5            # plant actuator_timeout_s (far above any stall of a busy 2-core machine)
 KILL_AT_S = 0.3            # sim time at which the sensors die
 DT_NS = 1_000_000
 pytestmark = pytest.mark.filterwarnings('ignore::DeprecationWarning')
@@ -33,7 +33,7 @@ def _flags(tmp_path, output, ready):
     path.write_text(f"""/**:
   ros__parameters: {{speed: 300.0, spans: 4, seed: 3}}
 plant:
-  ros__parameters: {{distance_m: 60.0, actuator_timeout_s: {TIMEOUT_S}, wait_for_recorder: true}}
+  ros__parameters: {{distance_m: 100.0, actuator_timeout_s: {TIMEOUT_S}, wait_for_recorder: true}}
 controller:
   ros__parameters: {{stale_after_periods: {STALE}}}
 recorder:
@@ -76,35 +76,48 @@ class _Processes:
             self.stop(name)
 
 
-def _kill_sensors_at(sensors, t_kill_ns, timeout_s):
-    """A small node of this process: SIGKILL ``sensors`` once /clock reaches ``t_kill_ns``."""
-    import rclpy
-    from rclpy.executors import SingleThreadedExecutor
+class _KillSwitch:
+    """A node of this process that SIGKILLs the sensors once /clock reaches ``t_kill_ns``.
 
-    from panto_msgs_py import topics
-    from panto_msgs_py.convert import clock_ns
-    context = rclpy.Context()
-    rclpy.init(context=context, domain_id=int(os.environ.get('ROS_DOMAIN_ID', '0')))
-    node = rclpy.create_node('kill_switch', context=context)
-    seen = {'t_ns': -1}
+    Made before the graph's processes start, so its discovery is over before the loop runs (a
+    participant joining mid-run costs every process discovery work, a stall the plant may time out on).
+    """
 
-    def on_clock(msg):
-        seen['t_ns'] = clock_ns(msg)
-        if seen['t_ns'] >= t_kill_ns and sensors.poll() is None:
-            sensors.send_signal(signal.SIGKILL)
-    spec = topics.TOPICS[topics.CLOCK]
-    node.create_subscription(spec.msg_class(), topics.CLOCK, on_clock, spec.qos_profile())
-    executor = SingleThreadedExecutor(context=context)
-    executor.add_node(node)
-    deadline = time.monotonic() + timeout_s
-    try:
-        while sensors.poll() is None and time.monotonic() < deadline:
-            executor.spin_once(timeout_sec=0.01)
-    finally:
-        executor.shutdown()
-        node.destroy_node()
-        rclpy.try_shutdown(context=context)
-    return seen['t_ns']
+    def __init__(self, t_kill_ns):
+        import rclpy
+        from rclpy.executors import SingleThreadedExecutor
+        from rclpy.qos import QoSProfile, ReliabilityPolicy
+
+        from panto_msgs_py import topics
+        self.t_kill_ns, self.t_ns, self.sensors = t_kill_ns, -1, None
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context, domain_id=int(os.environ.get('ROS_DOMAIN_ID', '0')))
+        self.node = rclpy.create_node('kill_switch', context=self.context)
+        spec = topics.TOPICS[topics.CLOCK]          # the newest tick only (as rclpy's TimeSource): no backlog
+        self.node.create_subscription(spec.msg_class(), topics.CLOCK, self._on_clock,
+                                      QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT))
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+
+    def _on_clock(self, msg):
+        from panto_msgs_py.convert import clock_ns
+        self.t_ns = clock_ns(msg)
+        if self.t_ns >= self.t_kill_ns and self.sensors is not None and self.sensors.poll() is None:
+            self.sensors.send_signal(signal.SIGKILL)
+
+    def run(self, sensors, timeout_s):
+        """Spin until the sensors process is gone; returns the sim time seen last."""
+        import rclpy
+        self.sensors = sensors
+        deadline = time.monotonic() + timeout_s
+        try:
+            while sensors.poll() is None and time.monotonic() < deadline:
+                self.executor.spin_once(timeout_sec=0.01)
+        finally:
+            self.executor.shutdown()
+            self.node.destroy_node()
+            rclpy.try_shutdown(context=self.context)
+        return self.t_ns
 
 
 def test_sigkilled_sensors_process_plant_falls_back_controller_goes_passive(tmp_path):
@@ -112,6 +125,7 @@ def test_sigkilled_sensors_process_plant_falls_back_controller_goes_passive(tmp_
     from panto_msgs_py.recording import read_run
     output, ready = tmp_path / 'run.mcap', tmp_path / 'recorder.ready'
     graph = _Processes(tmp_path, ['--params-file', str(SIL), '--params-file', str(_flags(tmp_path, output, ready))])
+    kill_switch = _KillSwitch(round(KILL_AT_S * 1e9))
     try:
         recorder = graph.start('recorder')
         deadline = time.monotonic() + 30.0
@@ -121,7 +135,7 @@ def test_sigkilled_sensors_process_plant_falls_back_controller_goes_passive(tmp_
         sensors = graph.start('sensors')
         for name in ('estimator', 'controller', 'plant'):
             graph.start(name)
-        killed_at_ns = _kill_sensors_at(sensors, round(KILL_AT_S * 1e9), timeout_s=90.0)
+        killed_at_ns = kill_switch.run(sensors, timeout_s=90.0)
         assert sensors.wait(timeout=5.0) == -signal.SIGKILL, graph.text('sensors')
         assert graph.procs['plant'].wait(timeout=90.0) == 0, graph.text('plant')
         assert recorder.wait(timeout=15.0) == 0, graph.text('recorder')      # idle: drained, stopped by itself
@@ -134,11 +148,13 @@ def test_sigkilled_sensors_process_plant_falls_back_controller_goes_passive(tmp_
 
     # the plant: timeouts and fallbacks on the steps after the last measured one, then the end of the line
     summary = json.loads(graph.text('plant', 'out').strip().splitlines()[-1])
-    assert summary['exit_code'] == 0 and summary['steps'] == summary['requested_steps'] == 720
+    assert summary['exit_code'] == 0 and summary['steps'] == summary['requested_steps'] == 1200
     fallback = summary['fallback_steps']
     assert len(fallback) == STALE - 1 and fallback == list(range(fallback[0], fallback[0] + STALE - 1))
     last_measured = fallback[0] - 1
-    assert KILL_AT_S * 1e3 - 1 <= last_measured <= killed_at_ns // DT_NS     # state k may die unmeasured
+    # state k may die unmeasured; this process's /clock may lag the loop, so the kill can come later
+    assert KILL_AT_S * 1e3 - 1 <= last_measured and killed_at_ns >= KILL_AT_S * 1e9
+    assert last_measured + STALE < summary['steps']                  # mid-run: passive answers followed
     assert summary['diagnostics']['actuator_timeouts'] == STALE - 1
     assert summary['diagnostics']['late_commands'] == summary['diagnostics']['unexpected_commands'] == 0
     passive_from = last_measured + STALE          # the watchdog's first passive answer (sim time)

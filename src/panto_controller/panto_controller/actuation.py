@@ -61,6 +61,9 @@ class StateFeedbackActuation:
         object.__setattr__(self, 'u_max_N', require_range('actuation.u_max', self.u_max_N, 0.0, 1e5, low_open=True, unit='N'))
         object.__setattr__(self, 'washout_cutoff_Hz',
                            require_range('actuation.washout_cutoff', self.washout_cutoff_Hz, 0.0, 5.0, unit='Hz'))
+        # derived once (the per-step path runs at 1 kHz): the gains as an array, the last (dt, blend)
+        object.__setattr__(self, '_gains', np.array(self.K, dtype=float))
+        object.__setattr__(self, '_blend_for', {})
 
     @property
     def mass_count(self):
@@ -78,26 +81,34 @@ class StateFeedbackActuation:
 
     def unsaturated_force(self, state, x_hat):
         """K (x_hat - x_op) in N before saturation."""
-        x_hat = self._check_state(x_hat)
+        return self._force(np.asarray(state.operating_point_m), self._check_state(x_hat))
+
+    def _force(self, operating_point, x_hat):
         deviation = x_hat.copy()
-        deviation[0::2] -= np.asarray(state.operating_point_m)
-        return float(np.dot(self.K, deviation))
+        deviation[0::2] -= operating_point
+        return float(np.dot(self._gains, deviation))
+
+    def _blend(self, dt):
+        # x_op_{k+1} = x_op_k + (1 - e^{-2 pi f_c dt}) (x_hat_k - x_op_k): exact ZOH of tau x_op' = x - x_op.
+        blend = self._blend_for.get(dt)
+        if blend is None:
+            step = require_range('actuation.dt', dt, 0.0, 1.0, low_open=True, unit='s')
+            blend = self._blend_for[dt] = 1.0 - math.exp(-2.0 * math.pi * self.washout_cutoff_Hz * step)
+        return blend
 
     def step(self, state, x_hat, dt):
         """Return (u, new_state): u from x_op_k (strictly causal low-pass), then x_op_{k+1}."""
-        step = require_range('actuation.dt', dt, 0.0, 1.0, low_open=True, unit='s')
+        blend = self._blend(dt)
         x_hat = self._check_state(x_hat)
-        raw = self.unsaturated_force(state, x_hat)
-        u = min(max(raw, -self.u_max_N), self.u_max_N)                    # |u| <= u_max (Eq. 8, z2)
-        # x_op_{k+1} = x_op_k + (1 - e^{-2 pi f_c dt}) (x_hat_k - x_op_k): exact ZOH of tau x_op' = x - x_op.
-        blend = 1.0 - math.exp(-2.0 * math.pi * self.washout_cutoff_Hz * step)
         previous = np.asarray(state.operating_point_m)
+        raw = self._force(previous, x_hat)
+        u = min(max(raw, -self.u_max_N), self.u_max_N)                    # |u| <= u_max (Eq. 8, z2)
         updated = previous + blend * (x_hat[0::2] - previous)
         return u, WashoutState(operating_point_m=tuple(float(v) for v in updated))
 
     def _check_state(self, x_hat):
         x_hat = np.asarray(x_hat, dtype=float).ravel()
-        if x_hat.size != len(self.K) or not np.all(np.isfinite(x_hat)):
+        if x_hat.size != len(self.K) or not np.isfinite(x_hat).all():
             raise PantoInputError(f'actuation: x_hat needs {len(self.K)} finite entries, got {x_hat.size}')
         return x_hat
 

@@ -19,10 +19,10 @@ import sys
 import numpy as np
 from rclpy.node import Node
 
-from panto_msgs_py import convert, topics
+from panto_msgs_py import convert, topics, wire
 from panto_msgs_py.errors import PantoInputError
-from panto_msgs_py.node_support import (say, Diagnostics, ScenarioParameters, check_dt_ns, declare_node_parameters,
-                                        default_use_sim_time, run_node)
+from panto_msgs_py.node_support import (say, Diagnostics, ScenarioParameters, StampClock, check_dt_ns,
+                                        declare_node_parameters, default_use_sim_time, deserialize, run_node)
 from panto_msgs_py.param_schema import param_field
 
 
@@ -110,28 +110,38 @@ class ControllerNode(Node):
         self.diag = Diagnostics(self, ('malformed_estimates', 'late_estimates', 'stale_commands', 'stale_episodes'))
         spec = topics.TOPICS[topics.ACTUATOR_FORCE]
         self._pub = self.create_publisher(spec.msg_class(), topics.ACTUATOR_FORCE, spec.qos_profile())
+        self._u_codec = wire.WrenchZCodec(topics.ACTUATOR_FRAME)             # raw CDR in and out
+        self._x_codec = wire.JointStateCodec(self.names, velocity=True)
+        # its own /clock subscription (the watchdog) sets the node's clock: rclpy's second one would be waste
+        self.sim_clock = StampClock(self)
         spec = topics.TOPICS[topics.CONTROLLER_GAIN]
         self._gain_pub = self.create_publisher(spec.msg_class(), topics.CONTROLLER_GAIN, spec.qos_profile())
         if self.K:
             self._gain_pub.publish(convert.gain_msg(self.K, self.gamma))
             self.get_logger().info(f'gain K = {np.round(self.K, 3).tolist()}, gamma = {self.gamma:.4g}')
         spec = topics.TOPICS[topics.CLOCK]
-        self.create_subscription(spec.msg_class(), topics.CLOCK, self._on_clock, spec.qos_profile())
+        self.create_subscription(spec.msg_class(), topics.CLOCK, self._on_clock, spec.qos_profile(), raw=True)
         spec = topics.TOPICS[topics.ESTIMATOR_STATE]
-        self.create_subscription(spec.msg_class(), topics.ESTIMATOR_STATE, self._on_estimate, spec.qos_profile())
+        self.create_subscription(spec.msg_class(), topics.ESTIMATOR_STATE, self._on_estimate, spec.qos_profile(),
+                                 raw=True)
 
     def _answer(self, t_ns, force):
-        self._pub.publish(convert.wrench_z_msg(convert.stamp_from_ns(t_ns), topics.ACTUATOR_FRAME, force))
+        self._pub.publish(self._u_codec.encode(t_ns, force))
         self.last_answered_ns = t_ns
         self.commands += 1
 
-    def _on_estimate(self, msg):
-        try:
-            reason = convert.check_joint_state(msg, topics.ESTIMATOR_STATE, expected_names=self.names,
-                                               require_velocity=True)
-            t_ns = convert.ns_from_stamp(msg.header.stamp)
-        except Exception as error:            # noqa: BLE001
-            reason = f'{topics.ESTIMATOR_STATE}: {error}'
+    def _on_estimate(self, data):
+        decoded = self._x_codec.decode(data)
+        if decoded is not None:
+            (t_ns, position, velocity), reason = decoded, None
+        else:
+            try:
+                msg = deserialize(data, topics.ESTIMATOR_STATE)
+                reason = convert.check_joint_state(msg, topics.ESTIMATOR_STATE, expected_names=self.names,
+                                                   require_velocity=True)
+                t_ns, position, velocity = convert.ns_from_stamp(msg.header.stamp), msg.position, msg.velocity
+            except Exception as error:        # noqa: BLE001
+                reason = f'{topics.ESTIMATOR_STATE}: {error}'
         if reason:
             self.diag.count('malformed_estimates', reason)
             return
@@ -145,12 +155,18 @@ class ControllerNode(Node):
             self.diag.message = ''
             self.get_logger().warning(f'estimates are back at t = {t_ns * 1e-9:.6f} s: feedback resumed')
         x_hat = np.empty(2 * len(self.names))
-        x_hat[0::2] = msg.position
-        x_hat[1::2] = msg.velocity
+        x_hat[0::2] = position
+        x_hat[1::2] = velocity
         self._answer(t_ns, self.stage.command(x_hat))
 
-    def _on_clock(self, msg):
-        t_ns = convert.clock_ns(msg)
+    def _on_clock(self, data):
+        t_ns = wire.ClockCodec.decode(data)
+        if t_ns is None:
+            try:
+                t_ns = convert.clock_ns(deserialize(data, topics.CLOCK))
+            except Exception:                 # noqa: BLE001  not a clock: nothing to watch
+                return
+        self.sim_clock.advance(t_ns)
         if t_ns % self.control_dt_ns or t_ns <= self.last_answered_ns:
             return
         periods = (t_ns - self.last_estimate_ns) // self.control_dt_ns

@@ -6,6 +6,9 @@ and step k runs only when both are there, in stamp order: no cross-topic orderin
 If u_{k-1} never comes (the plant then applied its 0 N fallback), the filter uses 0 N after
 ``force_timeout_s`` of wall clock, or at once when a command newer than t_{k-1} shows it is lost
 (counted as ``missing_commands``). ``estimator/state``: positions and velocities, stamped t_k.
+The prediction with u_{k-1} and the covariance update run as soon as u_{k-1} is there (while the
+plant steps), so y_k's arrival only waits for Eq. (17): same operations, same numbers
+(FadingKalmanFilter.predict).
 """
 import dataclasses
 import math
@@ -15,9 +18,10 @@ import time
 import numpy as np
 from rclpy.node import Node
 
-from panto_msgs_py import convert, topics
-from panto_msgs_py.node_support import (say, Diagnostics, ScenarioParameters, check_dt_ns, declare_node_parameters,
-                                        default_use_sim_time, run_node, steady_clock)
+from panto_msgs_py import convert, topics, wire
+from panto_msgs_py.node_support import (say, Diagnostics, ScenarioParameters, StampClock, check_dt_ns,
+                                        declare_node_parameters, default_use_sim_time, deserialize, run_node,
+                                        steady_clock)
 from panto_msgs_py.param_schema import param_field
 
 BUFFER_LIMIT = 1000
@@ -72,40 +76,60 @@ class EstimatorNode(Node):
                                        'missing_commands', 'buffer_overflows'))
         spec = topics.TOPICS[topics.ESTIMATOR_STATE]
         self._pub = self.create_publisher(spec.msg_class(), topics.ESTIMATOR_STATE, spec.qos_profile())
+        # raw CDR in and out (panto_msgs_py.wire); typed only for what the codecs do not take
+        self._y_codec = wire.JointStateCodec(self.names)
+        self._u_codec = wire.WrenchZCodec(topics.ACTUATOR_FRAME)
+        self._x_codec = wire.JointStateCodec(self.names, velocity=True)
+        self.sim_clock = StampClock(self)     # sim time from the inputs' stamps, not from /clock
         spec = topics.TOPICS[topics.DISPLACEMENT]
-        self.create_subscription(spec.msg_class(), topics.DISPLACEMENT, self._on_measurement, spec.qos_profile())
+        self.create_subscription(spec.msg_class(), topics.DISPLACEMENT, self._on_measurement, spec.qos_profile(),
+                                 raw=True)
         spec = topics.TOPICS[topics.ACTUATOR_FORCE]
-        self.create_subscription(spec.msg_class(), topics.ACTUATOR_FORCE, self._on_command, spec.qos_profile())
+        self.create_subscription(spec.msg_class(), topics.ACTUATOR_FORCE, self._on_command, spec.qos_profile(),
+                                 raw=True)
         self._timer = self.create_timer(0.02, self._process, clock=steady_clock())
 
-    def _on_measurement(self, msg):
-        try:
-            reason = convert.check_joint_state(msg, topics.DISPLACEMENT, expected_names=self.names)
-            t_ns = convert.ns_from_stamp(msg.header.stamp)
-        except Exception as error:            # noqa: BLE001
-            reason = f'{topics.DISPLACEMENT}: {error}'
+    def _on_measurement(self, data):
+        decoded = self._y_codec.decode(data)
+        if decoded is not None:
+            t_ns, y, reason = decoded[0], decoded[1], None
+        else:
+            try:
+                msg = deserialize(data, topics.DISPLACEMENT)
+                reason = convert.check_joint_state(msg, topics.DISPLACEMENT, expected_names=self.names)
+                t_ns, y = convert.ns_from_stamp(msg.header.stamp), np.asarray(msg.position, dtype=float)
+            except Exception as error:        # noqa: BLE001
+                reason = f'{topics.DISPLACEMENT}: {error}'
         if reason:
             self.diag.count('malformed_measurements', reason)
             return
         if (self.last_ns is not None and t_ns <= self.last_ns) or t_ns in self.measurements:
             self.diag.count('out_of_order_measurements', f'measurement stamped {t_ns} ns is not newer than the last')
             return
-        self.measurements[t_ns] = np.asarray(msg.position, dtype=float)
+        self.sim_clock.advance(t_ns)
+        self.measurements[t_ns] = y
         self._trim(self.measurements)
         self._process()
 
-    def _on_command(self, msg):
+    def _on_command(self, data):
         try:
-            t_ns, force = convert.wrench_z(msg)
-            reason = convert.check_finite_scalar(f'{topics.ACTUATOR_FORCE}.wrench.force.z', force)
+            decoded = self._u_codec.decode(data)
+            t_ns, force = decoded if decoded is not None else convert.wrench_z(deserialize(data, topics.ACTUATOR_FORCE))
+            reason = None if math.isfinite(force) else convert.check_finite_scalar(
+                f'{topics.ACTUATOR_FORCE}.wrench.force.z', force)
         except Exception as error:            # noqa: BLE001
             reason = f'{topics.ACTUATOR_FORCE}: {error}'
         if reason:
             self.diag.count('malformed_commands', reason)
             return
+        self.sim_clock.advance(t_ns)
         self.commands[t_ns] = force
         self._trim(self.commands)
         self._process()
+        if t_ns == self.last_ns:
+            # u_{k-1} of the next measurement: all of the filter step that does not need y_k, now, while
+            # the plant steps (the same operations, EstimatorStage.prepare)
+            self.stage.prepare(force)
 
     def _trim(self, buffer):
         while len(buffer) > BUFFER_LIMIT:
@@ -136,8 +160,7 @@ class EstimatorNode(Node):
                 del self.commands[t]
             estimate = self.stage.step(y, u_prev)
             self.last_ns = t_ns
-            self._pub.publish(convert.joint_state_from_arrays(convert.stamp_from_ns(t_ns), self.names,
-                                                              estimate[0::2], estimate[1::2]))
+            self._pub.publish(self._x_codec.encode(t_ns, estimate[0::2], estimate[1::2]))
             self.estimates += 1
 
     def finish(self):

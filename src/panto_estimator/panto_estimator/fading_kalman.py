@@ -86,14 +86,26 @@ def predict(x, P, A_d, B_d, u, Q, alpha=1.0):
 
 def update(x_prior, P_prior, y, C_d, R):
     """Measurement update in Joseph form; returns (x, P, gain, innovation, innovation_covariance)."""
-    innovation = y - C_d @ x_prior                  # y_{k+1} - y_hat_{k+1|k}, y_hat = C_d x_{k+1|k}  (Eq. 17)
+    gain, P, S = update_covariance(P_prior, C_d, R)
+    x, innovation = update_state(x_prior, gain, y, C_d)
+    return x, P, gain, innovation, S
+
+
+def update_covariance(P_prior, C_d, R):
+    """The part of the update that does not need y: (gain, P_{k+1|k+1}, S)."""
     S = C_d @ P_prior @ C_d.T + R                   # S = C_d P_{k+1|k} C_d^T + R_k                    (Eq. 16)
     gain = np.linalg.solve(S, C_d @ P_prior).T      # K_{k+1} = P_{k+1|k} C_d^T S^{-1}  (S, P symmetric) (Eq. 16)
-    x = x_prior + gain @ innovation                 # x_{k+1|k+1} = x_{k+1|k} + K_{k+1} innovation     (Eq. 17)
     I_KC = np.eye(P_prior.shape[0]) - gain @ C_d    # I - K_{k+1} C_d
     P = I_KC @ P_prior @ I_KC.T + gain @ R @ gain.T  # P_{k+1|k+1} = (I-KC) P (I-KC)^T + K R K^T      (Eq. 20)
     P = 0.5 * (P + P.T)                             # remove rounding asymmetry (P is symmetric in exact arithmetic)
-    return x, P, gain, innovation, S
+    return gain, P, S
+
+
+def update_state(x_prior, gain, y, C_d):
+    """The part that does: (x_{k+1|k+1}, innovation)."""
+    innovation = y - C_d @ x_prior                  # y_{k+1} - y_hat_{k+1|k}, y_hat = C_d x_{k+1|k}  (Eq. 17)
+    x = x_prior + gain @ innovation                 # x_{k+1|k+1} = x_{k+1|k} + K_{k+1} innovation     (Eq. 17)
+    return x, innovation
 
 
 def _as_matrix(name, value, shape):
@@ -205,19 +217,48 @@ def initial_state(model):
     return FilterState(x=model.x0.copy(), P=model.P0.copy(), step_count=0)
 
 
-def filter_step(model, state, y, u_prev):
-    """One filter step as a pure function: predict with u_{k-1}, update with y_k; returns the new state."""
-    y = np.asarray(y, dtype=float).reshape(-1)
-    if y.shape != (model.measurement_size,):
-        raise PantoInputError(f'filter.step: y has {y.size} entries, the model measures {model.measurement_size}')
+def _checked_input(model, u_prev):
     u = np.asarray(u_prev, dtype=float).reshape(-1)
     if u.shape != (model.B_d.shape[1],):
         raise PantoInputError(f'filter.step: u_prev has {u.size} entries, the model has {model.B_d.shape[1]} inputs')
-    if not (np.all(np.isfinite(y)) and np.all(np.isfinite(u))):
+    if not np.all(np.isfinite(u)):
         raise PantoInputError('filter.step: y and u_prev must be finite numbers')
-    x_prior, P_prior = predict(state.x, state.P, model.A_d, model.B_d, u, model.Q, model.alpha)
-    x, P, _, _, _ = update(x_prior, P_prior, y - model.y_op, model.C_d, model.R)
+    return u
+
+
+def _checked_measurement(model, y):
+    y = np.asarray(y, dtype=float).reshape(-1)
+    if y.shape != (model.measurement_size,):
+        raise PantoInputError(f'filter.step: y has {y.size} entries, the model measures {model.measurement_size}')
+    if not np.all(np.isfinite(y)):
+        raise PantoInputError('filter.step: y and u_prev must be finite numbers')
+    return y
+
+
+def filter_predict(model, state, u_prev):
+    """Everything of :func:`filter_step` that does not need y_k: ``(x_{k|k-1}, P_{k|k-1}, gain, P_{k|k})``
+    from x_{k-1|k-1}, P_{k-1|k-1} and u_{k-1} (prediction, Eqs. 14/19, and the covariance update, 16/20)."""
+    x_prior, P_prior = predict(state.x, state.P, model.A_d, model.B_d, _checked_input(model, u_prev), model.Q,
+                               model.alpha)
+    gain, P, _ = update_covariance(P_prior, model.C_d, model.R)
+    return x_prior, P_prior, gain, P
+
+
+def _update(model, state, prior, y):
+    x_prior, _, gain, P = prior
+    x, _ = update_state(x_prior, gain, y - model.y_op, model.C_d)
     return FilterState(x=x, P=P, step_count=state.step_count + 1)
+
+
+def filter_update(model, state, prior, y):
+    """The rest: the new state from ``prior`` (:func:`filter_predict` of ``state``) and y_k (Eq. 17)."""
+    return _update(model, state, prior, _checked_measurement(model, y))
+
+
+def filter_step(model, state, y, u_prev):
+    """One filter step as a pure function: predict with u_{k-1}, update with y_k; returns the new state."""
+    y = _checked_measurement(model, y)
+    return _update(model, state, filter_predict(model, state, u_prev), y)
 
 
 def absolute_estimate(model, state):
@@ -238,15 +279,35 @@ class FadingKalmanFilter:
             raise PantoInputError(f'FadingKalmanFilter needs a FadingKalmanModel, got {type(model).__name__}')
         self.model = model
         self._state = initial_state(model)
+        self._prior = None
 
     def reset(self):
         """Return to x_{0|0} = x0, P_{0|0} = P0."""
         self._state = initial_state(self.model)
+        self._prior = None
 
     def step(self, y_k, u_prev):
-        """Predict with u_{k-1}, update with y_k; return the absolute estimate x_hat_{k|k}."""
-        self._state = filter_step(self.model, self._state, y_k, u_prev)
+        """Predict with u_{k-1}, update with y_k; return the absolute estimate x_hat_{k|k}.
+
+        When :meth:`predict` already ran on this state with the same u_{k-1} (bit for bit), its
+        prediction is used: the same operations on the same numbers, done earlier.
+        """
+        key = np.asarray(u_prev, dtype=float).tobytes()
+        prior = self._prior
+        if prior is not None and prior[0] is self._state and prior[1] == key:
+            self._state = filter_update(self.model, self._state, prior[2], y_k)
+        else:
+            self._state = filter_step(self.model, self._state, y_k, u_prev)
+        self._prior = None
         return self.estimate
+
+    def predict(self, u_prev):
+        """Do now all of the step that does not need y_k (a node does it while it waits for y_k).
+
+        ``step(y_k, u_prev)`` with the same ``u_prev`` is then two products and two sums (Eq. 17).
+        """
+        self._prior = (self._state, np.asarray(u_prev, dtype=float).tobytes(),
+                       filter_predict(self.model, self._state, u_prev))
 
     @property
     def state(self):

@@ -92,6 +92,29 @@ def test_class_and_pure_functions_agree(dsa380):
     assert np.array_equal(kf.x, model.x0) and np.array_equal(kf.P, model.P0)
 
 
+def test_predict_ahead_gives_the_same_numbers(dsa380):
+    """predict(u) before y arrives (the estimator node) then step(y, u): bit for bit the plain step;
+    a prediction with another u, or made before the last update, is not used."""
+    model = pantograph_filter_model(dsa380, DT, 2750.0, uplift_force_N=127.0)
+    rng = np.random.default_rng(5)
+    plain, ahead = FadingKalmanFilter(model), FadingKalmanFilter(model)
+    for k in range(300):
+        y = model.y_op + 0.01 * rng.standard_normal(3)
+        u = [float(rng.normal())]
+        if k % 4 == 1:
+            ahead.predict([u[0] + 1.0])          # a wrong guess: recomputed
+        elif k % 4 == 2:
+            ahead.predict(u)
+        elif k % 4 == 3:
+            ahead.predict([0.0 if u[0] else 1.0])
+            ahead.predict(u)                     # the latest one counts
+        assert np.array_equal(plain.step(y, u), ahead.step(y, u)), k
+        assert np.array_equal(plain.P, ahead.P)
+    ahead.predict([0.0])
+    ahead.reset()
+    assert ahead._prior is None
+
+
 def _steady_prior_covariance(model, steps=4000):
     x, P = model.x0, model.P0
     for _ in range(steps):

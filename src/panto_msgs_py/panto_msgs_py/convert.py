@@ -12,6 +12,12 @@ are duck-typed, so they also accept the objects mcap_ros2's decoder returns.
 
 Receivers validate before use: :func:`check_finite_array` and :func:`check_joint_state` return a
 one-line reason or None, so a node counts and drops a malformed message instead of crashing.
+
+A *writer* (:class:`JointStateWriter`, :class:`WrenchZWriter`, ...) holds one message per
+publisher and only updates its stamp and values (rclpy serialises inside ``publish()``, so the
+object is free again when it returns): the same bytes as the builders, without building a header,
+a stamp and arrays per message (the plant's optional outputs). The loop's own messages skip
+message objects altogether: :mod:`panto_msgs_py.wire`.
 """
 import array
 import math
@@ -231,6 +237,78 @@ def counts_from_diagnostic_array(msg):
                 raise MalformedMessage(f'diagnostic {status.name}: {pair.key}={pair.value!r} is not an integer') from None
         result[status.name] = values
     return result
+
+
+# ------------------------------------------------------------------------- reusable writers
+
+def _set_stamp(stamp, t_ns):
+    sec, nanosec = divmod(operator.index(t_ns), NS_PER_S)
+    if not _INT32_MIN <= sec <= _INT32_MAX:
+        raise ValueError(f'time {t_ns} ns does not fit builtin_interfaces/Time (int32 seconds)')
+    stamp.sec = sec
+    stamp.nanosec = nanosec
+
+
+class JointStateWriter:
+    """One ``sensor_msgs/JointState`` reused for every message of a publisher (same bytes as
+    :func:`joint_state_from_arrays`); ``velocity=True`` fills velocities too."""
+
+    def __init__(self, names, velocity=False):
+        from sensor_msgs.msg import JointState
+        self.msg = JointState(header=header(stamp_from_ns(0)))
+        self.msg.name = [str(n) for n in names]
+        self.count = len(self.msg.name)
+        self.velocity = velocity
+
+    def fill(self, t_ns, position, velocity=None):
+        """The message stamped ``t_ns`` with these values (raises ValueError on a wrong length)."""
+        msg = self.msg
+        _set_stamp(msg.header.stamp, t_ns)
+        msg.position = _float_array(position)
+        if len(msg.position) != self.count:
+            raise ValueError(f'position has {len(msg.position)} entries for {self.count} names')
+        if self.velocity:
+            msg.velocity = _float_array(velocity)
+            if len(msg.velocity) != self.count:
+                raise ValueError(f'velocity has {len(msg.velocity)} entries for {self.count} names')
+        return msg
+
+
+class WrenchZWriter:
+    """One ``geometry_msgs/WrenchStamped`` (force.z) reused, as :func:`wrench_z_msg` builds it."""
+
+    def __init__(self, frame_id):
+        self.msg = wrench_z_msg(stamp_from_ns(0), frame_id, 0.0)
+
+    def fill(self, t_ns, value):
+        _set_stamp(self.msg.header.stamp, t_ns)
+        self.msg.wrench.force.z = float(value)
+        return self.msg
+
+
+class AccelZWriter:
+    """One ``geometry_msgs/AccelStamped`` (linear.z) reused, as :func:`accel_z_msg` builds it."""
+
+    def __init__(self, frame_id):
+        self.msg = accel_z_msg(stamp_from_ns(0), frame_id, 0.0)
+
+    def fill(self, t_ns, value):
+        _set_stamp(self.msg.header.stamp, t_ns)
+        self.msg.accel.linear.z = float(value)
+        return self.msg
+
+
+class PointWriter:
+    """One ``geometry_msgs/PointStamped`` reused, as :func:`point_msg` builds it."""
+
+    def __init__(self, frame_id):
+        self.msg = point_msg(stamp_from_ns(0), frame_id, 0.0)
+
+    def fill(self, t_ns, x, y=0.0, z=0.0):
+        _set_stamp(self.msg.header.stamp, t_ns)
+        point = self.msg.point
+        point.x, point.y, point.z = float(x), float(y), float(z)
+        return self.msg
 
 
 # ---------------------------------------------------------------------------------- validation

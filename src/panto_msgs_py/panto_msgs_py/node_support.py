@@ -100,6 +100,47 @@ def default_use_sim_time(node):
         node.set_parameters([Parameter('use_sim_time', Parameter.Type.BOOL, True)])
 
 
+class StampClock:
+    """A node's sim time from the stamps it handles, instead of rclpy's ``/clock`` subscription.
+
+    With ``use_sim_time`` rclpy's TimeSource subscribes every node to ``/clock``; in the 1 kHz loop
+    each delivery wakes the process and runs Python (take, deserialise, set the clock) for nothing,
+    since every loop message carries its t_k, and on two cores those wake-ups compete with the
+    loop's critical path. :meth:`advance` sets the node's ROS clock to the newest stamp seen; the
+    TimeSource is detached (its subscription destroyed), so the clock is sim time as before but
+    driven by the node's own inputs. With ``use_sim_time`` false nothing changes (wall time). rclpy
+    has no public handle on a node's TimeSource (``node._time_source``); should that attribute go,
+    the node keeps its /clock subscription: the same clock, only slower.
+    """
+
+    def __init__(self, node):
+        self.t_ns = -1
+        self._clock = None
+        if node.get_parameter('use_sim_time').value:
+            source = getattr(node, '_time_source', None)   # rclpy keeps no public handle on it
+            if source is not None and hasattr(source, 'detach_node'):
+                source.detach_node()
+                self._clock = node.get_clock()
+                from rclpy.clock_type import ClockType
+                from rclpy.time import Time
+                self._time = lambda t_ns: Time(nanoseconds=t_ns, clock_type=ClockType.ROS_TIME)
+
+    def advance(self, t_ns):
+        """The node's clock now reads ``t_ns`` (never backwards)."""
+        if t_ns > self.t_ns:
+            self.t_ns = t_ns
+            if self._clock is not None:
+                self._clock.set_ros_time_override(self._time(t_ns))
+
+
+def deserialize(data, topic):
+    """The typed message of a raw sample on a contract topic (the slow path after a codec said no)."""
+    from rclpy.serialization import deserialize_message
+
+    from panto_msgs_py import topics
+    return deserialize_message(data, topics.TOPICS[topic].msg_class())
+
+
 def steady_clock():
     from rclpy.clock import Clock, ClockType
     return Clock(clock_type=ClockType.STEADY_TIME)
@@ -223,6 +264,93 @@ def declare_node_parameters(node, cls):
     return params
 
 
+class CallbackTimer:
+    """``PANTO_TIMING=1``: wall and CPU time of every subscription callback and every publish, per
+    topic, and the process's CPU time, printed at exit (bench/graph.py --timing).
+
+    Installed by :func:`run_node` before the node is built (it wraps the node class's
+    ``create_subscription`` and ``create_publisher``), so it measures what the node really does per
+    message, without cProfile's per-call overhead (which triples the cost of small functions).
+    """
+
+    def __init__(self):
+        self.totals = {}        # topic -> [calls, wall_s, cpu_s]
+
+    def install(self, node_class):
+        timer, original = self, node_class.create_subscription
+
+        def create_subscription(node, msg_type, topic, callback, *args, **kwargs):
+            entry = timer.totals.setdefault(topic, [0, 0.0, 0.0])
+
+            def timed(*msg):
+                wall, cpu = time.perf_counter(), time.thread_time()
+                try:
+                    return callback(*msg)
+                finally:
+                    entry[0] += 1
+                    entry[1] += time.perf_counter() - wall
+                    entry[2] += time.thread_time() - cpu
+            return original(node, msg_type, topic, timed, *args, **kwargs)
+        node_class.create_subscription = create_subscription
+        original_pub = node_class.create_publisher
+
+        def create_publisher(node, msg_type, topic, *args, **kwargs):
+            publisher = original_pub(node, msg_type, topic, *args, **kwargs)
+            entry = timer.totals.setdefault(f'publish {topic}', [0, 0.0, 0.0])
+            publish = publisher.publish
+
+            def timed_publish(msg):
+                wall, cpu = time.perf_counter(), time.thread_time()
+                try:
+                    return publish(msg)
+                finally:
+                    entry[0] += 1
+                    entry[1] += time.perf_counter() - wall
+                    entry[2] += time.thread_time() - cpu
+            publisher.publish = timed_publish
+            return publisher
+        node_class.create_publisher = create_publisher
+
+    def start(self):
+        import resource
+        usage = resource.getrusage(resource.RUSAGE_SELF)
+        self._started = (time.perf_counter(), usage.ru_utime + usage.ru_stime, usage.ru_nvcsw, usage.ru_nivcsw)
+
+    def report(self, prog):
+        import resource
+        usage = resource.getrusage(resource.RUSAGE_SELF)
+        wall0, cpu0, vol0, invol0 = self._started
+        print(f'[timing] {prog} process (all threads) while spinning: {time.perf_counter() - wall0:.3f} s wall, '
+              f'{usage.ru_utime + usage.ru_stime - cpu0:.3f} s cpu, {usage.ru_nvcsw - vol0} voluntary / '
+              f'{usage.ru_nivcsw - invol0} involuntary context switches', file=sys.stderr, flush=True)
+        for topic, (calls, wall, cpu) in sorted(self.totals.items()):
+            if calls:
+                print(f'[timing] {prog} {topic}: {calls} callbacks, {1e6 * wall / calls:.1f} us wall, '
+                      f'{1e6 * cpu / calls:.1f} us cpu each', file=sys.stderr, flush=True)
+
+
+def start_profile():
+    """A cProfile of the spin loop when ``PANTO_PROFILE_DIR`` is set, else None (see bench/graph.py)."""
+    import os
+    if not os.environ.get('PANTO_PROFILE_DIR'):
+        return None
+    import cProfile
+    profiler = cProfile.Profile()
+    profiler.enable()
+    return profiler
+
+
+def stop_profile(profiler, prog):
+    """Write ``$PANTO_PROFILE_DIR/<prog>.prof`` (pstats format)."""
+    import os
+    if profiler is None:
+        return
+    profiler.disable()
+    directory = os.environ['PANTO_PROFILE_DIR']
+    os.makedirs(directory, exist_ok=True)
+    profiler.dump_stats(os.path.join(directory, f'{prog}.prof'))
+
+
 def run_node(node_class, args=None, prog=None):
     """The Jazzy ``main()`` shape around ``node_class(context=...)``; returns the exit status.
 
@@ -240,8 +368,11 @@ def run_node(node_class, args=None, prog=None):
     except Exception as error:      # malformed --ros-args: rcl's message, one line
         print(f'{prog}: error: {" ".join(str(error).split())}', file=sys.stderr)
         return EXIT_BAD_INPUT
-    node = None
+    node = profiler = None
     status = 0
+    timing = CallbackTimer() if os.environ.get('PANTO_TIMING') else None
+    if timing is not None:
+        timing.install(node_class)
     try:
         try:
             with command_line(argv):
@@ -251,12 +382,18 @@ def run_node(node_class, args=None, prog=None):
             return EXIT_BAD_INPUT
         executor = make_executor(os.environ.get('PANTO_EXECUTOR', 'events'), rclpy.get_default_context())
         executor.add_node(node)
+        profiler = start_profile()
+        if timing is not None:
+            timing.start()
         while rclpy.ok() and not getattr(node, 'done', False):
             executor.spin_once(timeout_sec=0.05)
         status = getattr(node, 'exit_code', 0)
     except (KeyboardInterrupt, ExternalShutdownException):
         status = getattr(node, 'exit_code', 0) if node is not None else 0
     finally:
+        stop_profile(profiler, prog)
+        if timing is not None and hasattr(timing, '_started'):
+            timing.report(prog)
         if node is not None:
             try:
                 node.finish()

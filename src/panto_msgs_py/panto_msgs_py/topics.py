@@ -92,7 +92,7 @@ DIAGNOSTICS = '/diagnostics'
 
 _SPECS = (
     TopicSpec(CLOCK, 'rosgraph_msgs/msg/Clock', _qos.CLOCK,
-              'simulated time t_k, published by the plant once per step before its outputs', 'plant'),
+              'simulated time t_k, published by the plant once per step (after the pantograph state)', 'plant'),
     TopicSpec(PANTOGRAPH_STATE, 'sensor_msgs/msg/JointState', _qos.CONTROL_LOOP,
               'true pantograph state: position [m] and velocity [m/s] of each mass, collector first; '
               'effort empty', 'plant'),

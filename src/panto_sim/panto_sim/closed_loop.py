@@ -96,6 +96,10 @@ class SensorStage:
     def measure(self, true_displacements_m):
         return self.sensors.measure(true_displacements_m)
 
+    def prepare(self):
+        """Draw the next measurement's noise ahead (the sensors node, between states); same numbers."""
+        self.sensors.prepare(self.mass_count)
+
 
 class EstimatorStage:
     """The fading Kalman filter at the control period, about the plant's static operating point."""
@@ -112,6 +116,10 @@ class EstimatorStage:
 
     def step(self, measurement, previous_force_N):
         return self.filter.step(measurement, [previous_force_N])
+
+    def prepare(self, previous_force_N):
+        """Predict with u_{k-1} ahead of y_k (the estimator node, while the plant steps); same result."""
+        self.filter.predict([previous_force_N])
 
 
 class ControllerStage:

@@ -11,8 +11,11 @@ Lock-step protocol (``mode: lockstep``, the reference mode; m = ``control_period
    on each (``unmatched_loop_topics`` = 0: discovery between the recorder and another node can lag
    by a second), then ``startup_settle_s`` more. A volatile writer sends nothing to a reader not
    yet discovered, so without the wait a recording may miss the first steps of a topic.
-2. Publish step k: ``/clock`` = t_k first, then pantograph state, contact force, collector
-   acceleration, contact point, support uplift and applied force, all stamped t_k = k * dt_ns.
+2. Publish step k: the pantograph state first (it starts the loop), then ``/clock`` = t_k, contact
+   force, collector acceleration, contact point, support uplift and applied force (each of these
+   only while someone subscribes, except ``/clock``), all stamped t_k = k * dt_ns. The loop's
+   messages go out and come in as CDR bytes (panto_msgs_py.wire), and the plant's own clock is set
+   from k (StampClock): no node of the loop but the controller's watchdog takes ``/clock``.
 3. If k is a control instant (k % m == 0) wait for the ``controller/actuator_force`` stamped
    exactly t_k; otherwise go on with the held command. Forces with other stamps are counted
    (``late_commands`` / ``unexpected_commands``) and dropped; a non-finite force is refused
@@ -36,11 +39,12 @@ import time
 import numpy as np
 from rclpy.node import Node
 
-from panto_msgs_py import convert, topics
+from panto_msgs_py import convert, topics, wire
 from panto_msgs_py.node_support import (say, EXIT_FAILURE, RECORDER_NODE, Diagnostics, ScenarioParameters,
-                                        check_dt_ns, declare_node_parameters, default_use_sim_time, run_node,
-                                        steady_clock)
+                                        StampClock, check_dt_ns, declare_node_parameters, default_use_sim_time,
+                                        deserialize, run_node, steady_clock)
 from panto_msgs_py.param_schema import param_field
+from panto_sim.plant import PlantDivergedError
 
 GRAPH = ((topics.PANTOGRAPH_STATE, 'sub', 1), (topics.DISPLACEMENT, 'sub', 1), (topics.ESTIMATOR_STATE, 'sub', 1),
          (topics.ACTUATOR_FORCE, 'pub', 1), (topics.ACTUATOR_FORCE, 'sub', 2))
@@ -84,10 +88,6 @@ class PlantParameters(ScenarioParameters):
                                       read_only=True)
 
 
-def _force_z(msg):
-    return convert.wrench_z(msg)
-
-
 class PlantNode(Node):
     """The plant core behind topics; see the module docstring for the protocol."""
 
@@ -123,8 +123,22 @@ class PlantNode(Node):
         for name in PLANT_TOPICS:
             spec = qos[name]
             self._pub[name] = self.create_publisher(spec.msg_class(), name, spec.qos_profile())
+        self._state_codec = wire.JointStateCodec(self.names, velocity=True)   # the loop's message: raw CDR
+        self._clock_codec = wire.ClockCodec()
+        # the other outputs: one message object per topic, refilled each step (convert's writers)
+        self._writers = {
+            topics.CONTACT_FORCE: convert.WrenchZWriter(topics.COLLECTOR_FRAME),
+            topics.COLLECTOR_ACCELERATION: convert.AccelZWriter(topics.COLLECTOR_FRAME),
+            topics.CONTACT_POINT: convert.PointWriter(topics.TRACK_FRAME),
+            topics.SUPPORT_UPLIFT: convert.JointStateWriter(self.support_names),
+            topics.APPLIED_FORCE: convert.WrenchZWriter(topics.ACTUATOR_FRAME),
+        }
+        self.sim_clock = StampClock(self)   # the plant makes the time: no /clock subscription of its own
         spec = qos[topics.ACTUATOR_FORCE]
-        self.create_subscription(spec.msg_class(), topics.ACTUATOR_FORCE, self._on_force, spec.qos_profile())
+        # raw: the force is read from the bytes (panto_msgs_py.wire), typed only when that fails
+        self._force_codec = wire.WrenchZCodec(topics.ACTUATOR_FRAME)
+        self.create_subscription(spec.msg_class(), topics.ACTUATOR_FORCE, self._on_force, spec.qos_profile(),
+                                 raw=True)
         self.recorder_unmatched = None       # the recorder's unmatched_loop_topics (wait_for_recorder)
         self._recorder_status_sub = None
         if p.wait_for_recorder:
@@ -234,12 +248,16 @@ class PlantNode(Node):
         else:                   # cannot happen: _advance always stops at a control instant or the end
             self._advance(self.command_N)
 
-    def _on_force(self, msg):
-        try:
-            t_ns, force = _force_z(msg)
-        except Exception as error:            # noqa: BLE001 (a malformed message must never crash the node)
-            self.diag.count('malformed_commands', f'{topics.ACTUATOR_FORCE}: {error}')
-            return
+    def _on_force(self, data):
+        decoded = self._force_codec.decode(data)
+        if decoded is not None:
+            t_ns, force = decoded
+        else:
+            try:
+                t_ns, force = convert.wrench_z(deserialize(data, topics.ACTUATOR_FORCE))
+            except Exception as error:        # noqa: BLE001 (a malformed message must never crash the node)
+                self.diag.count('malformed_commands', f'{topics.ACTUATOR_FORCE}: {error}')
+                return
         if self.params.mode == 'paced':
             if not math.isfinite(force):
                 self.diag.count('nonfinite_commands', f'{topics.ACTUATOR_FORCE}: force {force!r} at t = {t_ns} ns '
@@ -297,7 +315,6 @@ class PlantNode(Node):
             self._finish_run()
 
     def _step_once(self):
-        from panto_sim.plant import PlantDivergedError
         applied = self.actuator.apply(self.command_N)
         try:
             self.state, outputs = self.plant.step(self.state, applied)
@@ -311,27 +328,28 @@ class PlantNode(Node):
 
     def _publish(self, out):
         k = out.step
-        stamp = convert.stamp_from_ns(k * self.dt_ns)
-        pub = self._pub
-        pub[topics.CLOCK].publish(convert.clock_msg(stamp))
-        pub[topics.PANTOGRAPH_STATE].publish(convert.joint_state_from_arrays(
-            stamp, self.names, out.pantograph_displacement_m, out.pantograph_velocity_m_per_s))
+        t_ns = k * self.dt_ns
+        pub, w = self._pub, self._writers
+        # The loop's message first: it starts the sensors -> estimator -> controller chain, and the
+        # rest (publishing costs 50-100 us each) then overlaps with that chain on the other core.
+        # No loop node orders its work by /clock (stamps carry t_k), and DDS never orders topics.
+        pub[topics.PANTOGRAPH_STATE].publish(self._state_codec.encode(
+            t_ns, out.pantograph_displacement_m, out.pantograph_velocity_m_per_s))
+        self.sim_clock.advance(t_ns)
+        pub[topics.CLOCK].publish(self._clock_codec.encode(t_ns))
         # The outputs nobody in the loop reads are built only while someone (recorder, Foxglove, a
         # test) subscribes: building and serialising them is a third of the plant's per-step cost.
         if pub[topics.CONTACT_FORCE].get_subscription_count():
-            pub[topics.CONTACT_FORCE].publish(convert.wrench_z_msg(stamp, topics.COLLECTOR_FRAME, out.contact_force_N))
+            pub[topics.CONTACT_FORCE].publish(w[topics.CONTACT_FORCE].fill(t_ns, out.contact_force_N))
         if pub[topics.COLLECTOR_ACCELERATION].get_subscription_count():
             pub[topics.COLLECTOR_ACCELERATION].publish(
-                convert.accel_z_msg(stamp, topics.COLLECTOR_FRAME, out.collector_acceleration_m_per_s2))
+                w[topics.COLLECTOR_ACCELERATION].fill(t_ns, out.collector_acceleration_m_per_s2))
         if pub[topics.CONTACT_POINT].get_subscription_count():
-            pub[topics.CONTACT_POINT].publish(convert.point_msg(stamp, topics.TRACK_FRAME, out.position_m,
-                                                                z=out.wire_height_m))
+            pub[topics.CONTACT_POINT].publish(w[topics.CONTACT_POINT].fill(t_ns, out.position_m, z=out.wire_height_m))
         if pub[topics.SUPPORT_UPLIFT].get_subscription_count():
-            pub[topics.SUPPORT_UPLIFT].publish(convert.joint_state_from_arrays(stamp, self.support_names,
-                                                                               out.support_uplift_m))
+            pub[topics.SUPPORT_UPLIFT].publish(w[topics.SUPPORT_UPLIFT].fill(t_ns, out.support_uplift_m))
         if pub[topics.APPLIED_FORCE].get_subscription_count():
-            pub[topics.APPLIED_FORCE].publish(convert.wrench_z_msg(stamp, topics.ACTUATOR_FRAME,
-                                                                   out.applied_force_N))
+            pub[topics.APPLIED_FORCE].publish(w[topics.APPLIED_FORCE].fill(t_ns, out.applied_force_N))
         self.position[k] = out.position_m
         self.contact_force[k] = out.contact_force_N
         np.maximum(self.uplift_max, out.support_uplift_m, out=self.uplift_max)

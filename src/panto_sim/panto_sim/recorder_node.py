@@ -40,8 +40,8 @@ from rclpy.node import Node
 from panto_msgs_py import topics
 from panto_msgs_py.errors import PantoInputError
 from panto_msgs_py.mcap_schemas import leading_stamp_ns
-from panto_msgs_py.node_support import (RECORDER_NODE, ScenarioParameters, declare_node_parameters, default_use_sim_time,
-                                        run_node, steady_clock)
+from panto_msgs_py.node_support import (RECORDER_NODE, ScenarioParameters, StampClock, declare_node_parameters,
+                                        default_use_sim_time, run_node, steady_clock)
 from panto_msgs_py.param_schema import REQUIRED, param_field
 
 READY_LOG = 'recording'
@@ -123,6 +123,9 @@ class RecorderNode(Node):
         self.done = False
         self.exit_code = 0
         self._raw_subscriptions = []
+        # its own /clock subscription (recorded) sets the node's clock, when it records /clock
+        wanted_names = {topics.topic_spec(name).name for name in wanted}
+        self.sim_clock = StampClock(self) if topics.CLOCK in wanted_names else None
         for name in wanted:
             spec = topics.topic_spec(name)
             callback = self._on_gain if spec.name == topics.CONTROLLER_GAIN else self._writer_for(spec.name)
@@ -150,6 +153,7 @@ class RecorderNode(Node):
     def _writer_for(self, topic):
         write = self.recorder.write_cdr
         counts_as_activity = topic != topics.DIAGNOSTICS
+        advance = self.sim_clock.advance if topic == topics.CLOCK and self.sim_clock is not None else None
 
         def on_message(data):
             try:
@@ -157,6 +161,8 @@ class RecorderNode(Node):
             except ValueError:
                 return
             write(topic, data, stamp)
+            if advance is not None:
+                advance(stamp)
             if counts_as_activity:
                 self._seen()
         return on_message

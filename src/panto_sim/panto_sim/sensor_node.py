@@ -9,11 +9,12 @@ states are dropped and counted, so the generator never draws out of turn.
 import dataclasses
 import sys
 
+import numpy as np
 from rclpy.node import Node
 
-from panto_msgs_py import convert, topics
-from panto_msgs_py.node_support import (say, Diagnostics, ScenarioParameters, check_dt_ns, declare_node_parameters,
-                                        default_use_sim_time, run_node)
+from panto_msgs_py import convert, topics, wire
+from panto_msgs_py.node_support import (say, Diagnostics, ScenarioParameters, StampClock, check_dt_ns,
+                                        declare_node_parameters, default_use_sim_time, deserialize, run_node)
 from panto_msgs_py.param_schema import param_field
 
 
@@ -42,33 +43,45 @@ class SensorNode(Node):
         settings = LoopSettings(catenary_stiffness_N_per_m=1.0, control=False, seed=p.seed,
                                 control_period_steps=p.control_period_steps, sensor_noise_std_m=p.sensor_noise_std)
         self.stage = SensorStage(settings, pantograph.mass_count)
+        self.stage.prepare()
         self.names = topics.joint_names(pantograph.mass_count)
         self.last_ns = None
         self.measured = 0
         self.diag = Diagnostics(self, ('malformed_states', 'out_of_order_states'))
         spec = topics.TOPICS[topics.DISPLACEMENT]
         self._pub = self.create_publisher(spec.msg_class(), topics.DISPLACEMENT, spec.qos_profile())
+        self._state_codec = wire.JointStateCodec(self.names, velocity=True)   # raw CDR in and out
+        self._y_codec = wire.JointStateCodec(self.names)
+        self.sim_clock = StampClock(self)     # sim time from the states' stamps, not from /clock
         spec = topics.TOPICS[topics.PANTOGRAPH_STATE]
-        self.create_subscription(spec.msg_class(), topics.PANTOGRAPH_STATE, self._on_state, spec.qos_profile())
+        self.create_subscription(spec.msg_class(), topics.PANTOGRAPH_STATE, self._on_state, spec.qos_profile(),
+                                 raw=True)
 
-    def _on_state(self, msg):
-        try:
-            reason = convert.check_joint_state(msg, topics.PANTOGRAPH_STATE, expected_names=self.names)
-            t_ns = convert.ns_from_stamp(msg.header.stamp)
-        except Exception as error:            # noqa: BLE001
-            reason = f'{topics.PANTOGRAPH_STATE}: {error}'
+    def _on_state(self, data):
+        decoded = self._state_codec.decode(data)
+        if decoded is not None:
+            t_ns, position, reason = decoded[0], decoded[1], None
+        else:                                 # not the loop's layout: typed, with the reason if it is bad
+            try:
+                msg = deserialize(data, topics.PANTOGRAPH_STATE)
+                reason = convert.check_joint_state(msg, topics.PANTOGRAPH_STATE, expected_names=self.names)
+                t_ns, position = convert.ns_from_stamp(msg.header.stamp), np.asarray(msg.position, dtype=float)
+            except Exception as error:        # noqa: BLE001
+                reason = f'{topics.PANTOGRAPH_STATE}: {error}'
         if reason:
             self.diag.count('malformed_states', reason)
             return
+        self.sim_clock.advance(t_ns)
         if t_ns % self.control_dt_ns:
             return                            # not a control instant
         if self.last_ns is not None and t_ns <= self.last_ns:
             self.diag.count('out_of_order_states', f'state stamped {t_ns} ns is not newer than {self.last_ns} ns')
             return
         self.last_ns = t_ns
-        y = self.stage.measure(convert.arrays_from_joint_state(msg)[2])
-        self._pub.publish(convert.joint_state_from_arrays(msg.header.stamp, self.names, y))
+        y = self.stage.measure(position)
+        self._pub.publish(self._y_codec.encode(t_ns, y))
         self.measured += 1
+        self.stage.prepare()                  # the next noise now, not when the next state is waiting
 
     def finish(self):
         self.diag.publish()

@@ -41,6 +41,8 @@ class DisplacementSensors:
         self._scalar = np.ndim(noise_std_m) == 0
         self._noise_std_m = np.array(stds)
         self._rng = rng
+        self._std_by_count = {}          # channel count -> the sigma of each channel (measure's hot path)
+        self._prepared = None            # the noise of the next measure(), drawn ahead by prepare()
 
     @property
     def noise_std_m(self):
@@ -66,8 +68,29 @@ class DisplacementSensors:
         if true.ndim != 1 or true.size == 0:
             raise PantoInputError(
                 f'sensors.measure: true_displacements_m must be a 1-D array of mass displacements, got shape {true.shape}')
-        if not np.all(np.isfinite(true)):
+        if not np.isfinite(true).all():
             raise PantoInputError('sensors.measure: true_displacements_m must be finite numbers')
-        count = self._channel_count(true.size)
-        std = np.broadcast_to(self._noise_std_m, (count,))
-        return true + std * self._rng.standard_normal(count)
+        noise = self._prepared
+        if noise is None:
+            noise = self._std(true.size) * self._rng.standard_normal(true.size)
+        elif noise.size != true.size:
+            raise PantoInputError(f'sensors.measure: {true.size} displacements given, the prepared noise has '
+                                  f'{noise.size} channels')
+        self._prepared = None
+        return true + noise
+
+    def prepare(self, channel_count):
+        """Draw the noise of the next :meth:`measure` now (a node does it while it waits for the state).
+
+        The generator yields the same numbers in the same order, so the measurements are unchanged.
+        """
+        if self._prepared is None:
+            count = self._channel_count(channel_count)
+            self._prepared = self._std(count) * self._rng.standard_normal(count)
+
+    def _std(self, count):
+        std = self._std_by_count.get(count)
+        if std is None:
+            count = self._channel_count(count)
+            std = self._std_by_count[count] = np.broadcast_to(self._noise_std_m, (count,))
+        return std

@@ -60,3 +60,21 @@ def test_channel_count_must_match():
         sensors.measure([0.0, 0.0])
     with pytest.raises(PantoInputError, match='finite'):
         sensors.measure([0.0, np.nan, 0.0])
+
+
+def test_noise_drawn_ahead_is_the_same_stream():
+    """prepare() draws the next measurement's noise early (the sensors node): the same measurements."""
+    true = np.array([0.1, -0.2, 0.3])
+    plain = DisplacementSensors(0.01, rng=np.random.default_rng(9))
+    ahead = DisplacementSensors(0.01, rng=np.random.default_rng(9))
+    for k in range(100):
+        if k % 3:
+            ahead.prepare(3)
+            ahead.prepare(3)                     # once per measurement, however often asked
+        assert np.array_equal(plain.measure(true), ahead.measure(true)), k
+    ahead.prepare(3)
+    with pytest.raises(PantoInputError, match='2 displacements given, the prepared noise has 3 channels'):
+        ahead.measure(true[:2])
+    with pytest.raises(PantoInputError, match='must be finite'):
+        ahead.measure(np.array([0.0, np.nan, 0.0]))
+    assert np.array_equal(plain.measure(true), ahead.measure(true))   # a refused call draws nothing
