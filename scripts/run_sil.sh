@@ -82,21 +82,13 @@ fi
 params=(--ros-args --params-file "$repo/config/sil.yaml" --params-file "$tmp/flags.yaml")
 
 pids=() names=()
-stop_all() {
+any_alive() { local pid; for pid in "${pids[@]}"; do kill -0 "$pid" 2>/dev/null && return 0; done; return 1; }
+wait_exit() { local _; for _ in $(seq "$1"); do any_alive || return 0; sleep 0.1; done; return 1; }   # tenths of s
+stop_all() {  # SIGINT (clean shutdown, recorder finalises), then SIGTERM after 5 s, then SIGKILL after 3 s more
   local pid
   for pid in "${pids[@]}"; do kill -INT "$pid" 2>/dev/null; done
-  for _ in $(seq 50); do
-    local alive=0
-    for pid in "${pids[@]}"; do kill -0 "$pid" 2>/dev/null && alive=1; done
-    [ $alive = 0 ] && break; sleep 0.1
-  done
-  for pid in "${pids[@]}"; do kill -TERM "$pid" 2>/dev/null; done
-  for _ in $(seq 30); do
-    local alive=0
-    for pid in "${pids[@]}"; do kill -0 "$pid" 2>/dev/null && alive=1; done
-    [ $alive = 0 ] && break; sleep 0.1
-  done
-  for pid in "${pids[@]}"; do kill -KILL "$pid" 2>/dev/null; done
+  wait_exit 50 || { for pid in "${pids[@]}"; do kill -TERM "$pid" 2>/dev/null; done; wait_exit 30; } \
+    || for pid in "${pids[@]}"; do kill -KILL "$pid" 2>/dev/null; done
   wait 2>/dev/null
 }
 cleanup() { stop_all; rm -rf "$tmp"; }
