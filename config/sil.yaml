@@ -24,7 +24,7 @@ plant:
     real_time_factor: 1.0
     distance_m: 0.0
     duration_s: 0.0
-    actuator_timeout_s: 2.0
+    actuator_timeout_s: 5.0
     stop_on_timeout: false
     actuator_model: none
     actuator_delay_steps: 0
@@ -32,7 +32,7 @@ plant:
     wait_for_graph: true
     wait_for_recorder: false
     graph_timeout_s: 60.0
-    startup_settle_s: 0.5
+    startup_settle_s: 1.5
     analysis_spans: 2
 sensors:
   ros__parameters:

@@ -66,7 +66,9 @@ class PlantParameters(ScenarioParameters):
                                     read_only=True)
     duration_s: float = param_field(0.0, 'stop after this simulated time; 0 = no limit', 's', 0.0, 1e6,
                                     read_only=True)
-    actuator_timeout_s: float = param_field(2.0, 'lockstep: wall-clock wait for the force before the 0 N fallback',
+    # 5 s: two graphs sharing 2 cores were seen to stall one step by > 2 s (DDS recovery under load);
+    # in lock-step waiting is always correct, the timeout only detects a dead loop.
+    actuator_timeout_s: float = param_field(5.0, 'lockstep: wall-clock wait for the force before the 0 N fallback',
                                             's', 0.001, 3600.0, read_only=True)
     stop_on_timeout: bool = param_field(False, 'lockstep: stop (exit 1) instead of applying the fallback',
                                         read_only=True)
@@ -82,7 +84,9 @@ class PlantParameters(ScenarioParameters):
                                          's', 0.1, 3600.0, read_only=True)
     wait_for_recorder: bool = param_field(False, 'wait before step 0 until the node named recorder subscribes to '
                                                  'every loop topic (run_sil.sh --out sets it)', read_only=True)
-    startup_settle_s: float = param_field(0.5, 'extra wall-clock wait after the graph is complete (DDS matching)',
+    # 1.5 s: matching is asymmetric; a reader may see a writer before the writer sees it (8 processes
+    # starting on 2 cores): a force published into that gap is lost.
+    startup_settle_s: float = param_field(1.5, 'extra wall-clock wait after the graph is complete (DDS matching)',
                                           's', 0.0, 60.0, read_only=True)
     analysis_spans: int = param_field(2, 'spans of the EN 50318 analysis section, centred on the line', '', 1, 400,
                                       read_only=True)
