@@ -110,21 +110,12 @@ def add_loop_arguments(parser):
 
 
 def build_plant(args, default_pantograph='dsa380'):
-    from panto_msgs_py.pantograph import load_pantograph
-    from panto_sim.params import PlantScenario, load_line
-    from panto_sim.plant import Plant
-    line = load_line(args.line)
-    if args.presag_per_mille is not None:
-        line = line.replace(contact_wire=line.contact_wire.__class__(
-            line.contact_wire.tension_N, line.contact_wire.mass_per_m_kg, line.contact_wire.EI_Nm2,
-            args.presag_per_mille))
-        line.__post_init__()
-    pantograph = load_pantograph(args.pantograph or default_pantograph)
-    amplitude, wavelength = args.unevenness if args.unevenness else (0.0, 0.0)
-    scenario = PlantScenario(speed_kmh=args.speed, spans=args.spans, dt_s=args.dt,
-                             element_length_m=args.element_length, unevenness_amplitude_m=amplitude,
-                             unevenness_wavelength_m=wavelength)
-    return Plant(line, pantograph, scenario)
+    """The plant of the scenario flags (one builder for the CLI, the experiments and the nodes)."""
+    from panto_sim.scenario import build_plant as build
+    return build(line=args.line, speed_kmh=args.speed, spans=args.spans,
+                 pantograph=args.pantograph or default_pantograph, dt_s=args.dt,
+                 element_length_m=args.element_length, unevenness=args.unevenness,
+                 presag_per_mille=args.presag_per_mille)
 
 
 def _summary(result, plant):
