@@ -6,14 +6,10 @@
   almost nothing), so Sec. IV-B's "the mean value remains unchanged" needs mean(u) ~ 0. Feeding
   back absolute displacements would add K_x * x_static, tens of newtons. We therefore wash out the
   displacements: x_op is a first-order low-pass of the estimated displacements with cutoff
-  ``washout_cutoff_Hz`` (default 0.15 Hz, a decade below the span-passing frequency v/L = 1.6-2.1 Hz
-  at 280-360 km/h on 48 m spans, so at those frequencies the feedback is K itself: the high-pass
-  x - x_op has a gain of 0.997 and a phase lead of 4-5 degrees there). Velocities are fed back
+  ``washout_cutoff_Hz`` (default 0.3 Hz, see DEFAULT_WASHOUT_CUTOFF_HZ). Velocities are fed back
   directly. In steady state x - x_op has zero mean, so mean(u) -> 0.
 * :class:`ThresholdActuation`, Eq. (25): u* = u_h if u > u_s else u_l, thresholds from an
   unprocessed run by :func:`derive_thresholds`.
-* :class:`DelayActuator` (integer steps, ring buffer) and :class:`FirstOrderLag` (exact ZOH):
-  optional actuator dynamics.
 
 Every object holds parameters only; the state is passed in and returned (Drake style).
 """
@@ -24,7 +20,11 @@ import numpy as np
 
 from panto_msgs_py.errors import PantoInputError, require_range
 
-DEFAULT_WASHOUT_CUTOFF_HZ = 0.15
+#: 0.3 Hz: a third of a decade below the span passing v/L = 1.6-2.1 Hz of 280-360 km/h on 48 m
+#: spans (there the high-pass x - x_op has a gain of 0.98-0.99 and a phase lead of 8-11 degrees), and
+#: fast enough that the start transient is gone by the analysis section, so the section's mean
+#: force stays within 1 N of the passive one (0.15 Hz leaves -1.8 N at 280 km/h).
+DEFAULT_WASHOUT_CUTOFF_HZ = 0.3
 
 
 @dataclasses.dataclass(frozen=True)
@@ -171,56 +171,3 @@ def count_actions(u_star, dt):
     boundaries = np.concatenate([[0], changes, [values.size]])
     longest = int(np.max(np.diff(boundaries)))
     return int(changes.size), longest * step
-
-
-@dataclasses.dataclass(frozen=True)
-class DelayState:
-    buffer: tuple
-    head: int = 0
-
-
-@dataclasses.dataclass(frozen=True)
-class DelayActuator:
-    """Pure delay of ``delay_steps`` control periods (ring buffer of the last commands)."""
-
-    delay_steps: int
-
-    def __post_init__(self):
-        if isinstance(self.delay_steps, bool) or not isinstance(self.delay_steps, (int, np.integer)) \
-                or not 0 <= self.delay_steps <= 100000:
-            raise PantoInputError(f'actuator.delay_steps={self.delay_steps!r} must be an integer in [0, 100000]')
-
-    def initial_state(self, initial_force_N=0.0):
-        force = require_range('actuator.initial_force', initial_force_N, unit='N')
-        return DelayState(buffer=(force,) * self.delay_steps, head=0)
-
-    def step(self, state, u_command):
-        """Return (u applied now, new state): the command of ``delay_steps`` steps ago."""
-        command = require_range('actuator.u_command', u_command, unit='N')
-        if self.delay_steps == 0:
-            return command, state
-        output = state.buffer[state.head]
-        buffer = state.buffer[:state.head] + (command,) + state.buffer[state.head + 1:]
-        return output, DelayState(buffer=buffer, head=(state.head + 1) % self.delay_steps)
-
-
-@dataclasses.dataclass(frozen=True)
-class FirstOrderLag:
-    """Actuator lag tau y' = u - y, discretised exactly for u held over each step (ZOH)."""
-
-    time_constant_s: float
-
-    def __post_init__(self):
-        object.__setattr__(self, 'time_constant_s',
-                           require_range('actuator.time_constant', self.time_constant_s, 0.0, 10.0, low_open=True, unit='s'))
-
-    def initial_state(self, initial_force_N=0.0):
-        return require_range('actuator.initial_force', initial_force_N, unit='N')
-
-    def step(self, state, u_command, dt):
-        """Return (y(t + dt), new state) for u_command held over [t, t + dt]."""
-        step = require_range('actuator.dt', dt, 0.0, low_open=True, unit='s')
-        command = require_range('actuator.u_command', u_command, unit='N')
-        decay = math.exp(-step / self.time_constant_s)
-        y = decay * float(state) + (1.0 - decay) * command               # y_{k+1} = e^{-dt/tau} y_k + (1 - e^{-dt/tau}) u_k
-        return y, y

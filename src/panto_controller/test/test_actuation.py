@@ -1,10 +1,10 @@
-"""State feedback with washout, Eq. (25) thresholds, delay and lag actuators."""
+"""State feedback with washout and Eq. (25) thresholds against analytic responses."""
 import math
 
 import numpy as np
 import pytest
 
-from panto_controller.actuation import (DelayActuator, FirstOrderLag, StateFeedbackActuation, ThresholdActuation,
+from panto_controller.actuation import (StateFeedbackActuation, ThresholdActuation,
                                         count_actions, derive_thresholds)
 from panto_controller.hinf_lmi import paper_gain
 from panto_msgs_py.errors import PantoInputError
@@ -86,36 +86,10 @@ def test_count_actions():
     assert count_actions(np.ones(5), 0.01) == (0, pytest.approx(0.05))
 
 
-def test_delay_step_response():
-    delay = DelayActuator(delay_steps=3)
-    state = delay.initial_state(0.0)
-    outputs = []
-    for k in range(8):
-        out, state = delay.step(state, 1.0 if k >= 1 else 0.0)
-        outputs.append(out)
-    assert outputs == [0.0, 0.0, 0.0, 0.0, 1.0, 1.0, 1.0, 1.0]   # the step at k = 1 appears at k = 4
-    passthrough = DelayActuator(0)
-    assert passthrough.step(passthrough.initial_state(), 2.5)[0] == 2.5
-
-
-def test_first_order_lag_step_response():
-    lag = FirstOrderLag(time_constant_s=0.02)
-    y = lag.initial_state(0.0)
-    values = []
-    for _ in range(100):
-        out, y = lag.step(y, 1.0, DT)
-        values.append(out)
-    t = DT * np.arange(1, 101)
-    # Exact discretisation: y(t_k) = 1 - exp(-t_k/tau) to rounding.
-    assert np.max(np.abs(np.array(values) - (1.0 - np.exp(-t / 0.02)))) < 1e-13
-
-
 @pytest.mark.parametrize('build, match', [
     (lambda: StateFeedbackActuation((1.0, 2.0, 3.0), 10.0), 'actuation.K has 3 entries'),
     (lambda: StateFeedbackActuation((1.0, 2.0), 0.0), r'actuation.u_max=0 N is outside the allowed range \(0, 100000\]'),
     (lambda: StateFeedbackActuation((1.0, 2.0), 10.0, -1.0), 'actuation.washout_cutoff=-1 Hz'),
-    (lambda: DelayActuator(1.5), 'actuator.delay_steps=1.5'),
-    (lambda: FirstOrderLag(0.0), 'actuator.time_constant=0 s'),
     (lambda: ThresholdActuation(0.0, -1.0, 1.0), 'threshold.u_h=-1 N must be >= threshold.u_l=1 N'),
     (lambda: derive_thresholds([1.0]), 'u_history needs >= 2'),
 ])

@@ -5,12 +5,14 @@ with ``command(outputs) -> force`` (called with the plant outputs of step k, ret
 the actuator is asked to apply over [t_k, t_k+1]); ``None`` runs the passive pantograph.
 """
 import dataclasses
+import math
 import sys
 import time
 
 import numpy as np
 
-from panto_sim.metrics import central_section, en50318_statistics
+from panto_msgs_py.errors import PantoInputError
+from panto_sim.metrics import DEFAULT_ANALYSIS_SPANS, central_section, en50318_statistics
 
 
 @dataclasses.dataclass
@@ -32,11 +34,13 @@ class RunResult:
     support_uplift_max_m: np.ndarray              # largest uplift of each support over the run
     support_uplift_m: np.ndarray = None           # (steps+1, supports), only when requested
     section_m: tuple = None
+    span_m: float = 0.0
+    line_length_m: float = 0.0
     uplift_force_N: float = 0.0
     dofs: int = 0
     wall_s: float = 0.0
-    estimated_state: np.ndarray = None            # (steps+1, 2*masses) when a control loop reports it
-    measured_displacement_m: np.ndarray = None
+    estimated_state: np.ndarray = None            # (steps+1, 2*masses) at control steps (NaN between)
+    measured_displacement_m: np.ndarray = None    # (steps+1, masses) at control steps (NaN between)
 
     @property
     def steps(self):
@@ -58,7 +62,19 @@ class RunResult:
         np.savez_compressed(path, **arrays)
 
 
-def simulate(plant, control_loop=None, steps=None, analysis_spans=2, record_support_history=False,
+def stop_step(plant, distance_m=0.0, duration_s=0.0):
+    """The last step of a run that stops after ``distance_m`` travelled or ``duration_s`` simulated (0 = no limit)."""
+    last = plant.total_steps
+    if distance_m > 0.0:
+        last = min(last, int(math.floor(distance_m / (plant.speed * plant.dt) + 1e-9)))
+    if duration_s > 0.0:
+        last = min(last, int(math.floor(duration_s / plant.dt + 1e-9)))
+    if last < 1:
+        raise PantoInputError(f'distance_m={distance_m!r} m / duration_s={duration_s!r} s is less than one step')
+    return last
+
+
+def simulate(plant, control_loop=None, steps=None, analysis_spans=DEFAULT_ANALYSIS_SPANS, record_support_history=False,
              progress=False, on_step=None, actuator=None):
     """Run ``plant`` from its static state for ``steps`` steps (default: the whole line).
 
@@ -123,5 +139,6 @@ def simulate(plant, control_loop=None, steps=None, analysis_spans=2, record_supp
     section = central_section(plant.line_length_m, plant.line.span_m, analysis_spans)
     return RunResult(dt_s=plant.dt, speed_kmh=plant.scenario.speed_kmh, support_positions_m=plant.support_positions_m,
                      support_uplift_max_m=uplift_max, support_uplift_m=history, section_m=section,
+                     span_m=float(plant.line.span_m), line_length_m=float(plant.line_length_m),
                      uplift_force_N=plant.uplift_force_N, dofs=plant.catenary.dof_count + plant.n_masses, wall_s=wall,
                      estimated_state=estimates, measured_displacement_m=measurements, **buffers)

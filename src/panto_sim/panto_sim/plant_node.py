@@ -44,7 +44,10 @@ from panto_msgs_py.node_support import (say, EXIT_FAILURE, RECORDER_NODE, Diagno
                                         StampClock, check_dt_ns, declare_node_parameters, default_use_sim_time,
                                         deserialize, run_node, steady_clock)
 from panto_msgs_py.param_schema import param_field
-from panto_sim.plant import PlantDivergedError
+from panto_msgs_py.pantograph import load_pantograph
+from panto_sim.actuator import ActuatorModel
+from panto_sim.params import PlantScenario, load_line
+from panto_sim.plant import Plant, PlantDivergedError
 
 GRAPH = ((topics.PANTOGRAPH_STATE, 'sub', 1), (topics.DISPLACEMENT, 'sub', 1), (topics.ESTIMATOR_STATE, 'sub', 1),
          (topics.ACTUATOR_FORCE, 'pub', 1), (topics.ACTUATOR_FORCE, 'sub', 2))
@@ -92,6 +95,14 @@ class PlantParameters(ScenarioParameters):
                                       read_only=True)
 
 
+def build_plant(p):
+    """The plant core the scenario parameters describe."""
+    scenario = PlantScenario(speed_kmh=p.speed, spans=p.spans, dt_s=p.dt, element_length_m=p.element_length,
+                             unevenness_amplitude_m=p.unevenness_amplitude,
+                             unevenness_wavelength_m=p.unevenness_wavelength)
+    return Plant(load_line(p.line), load_pantograph(p.pantograph), scenario)
+
+
 class PlantNode(Node):
     """The plant core behind topics; see the module docstring for the protocol."""
 
@@ -100,9 +111,8 @@ class PlantNode(Node):
         self.params = p = declare_node_parameters(self, PlantParameters)
         default_use_sim_time(self)
         self.dt_ns = check_dt_ns(p)
-        from panto_sim.closed_loop import ActuatorStage
-        self.plant = plant = p.build_plant()
-        self.actuator = ActuatorStage(p.actuator_model, plant.dt, p.actuator_delay_steps, p.actuator_time_constant)
+        self.plant = plant = build_plant(p)
+        self.actuator = ActuatorModel(p.actuator_model, plant.dt, p.actuator_delay_steps, p.actuator_time_constant)
         self.m = p.control_period_steps
         last = plant.total_steps
         if p.distance_m > 0.0:

@@ -2,7 +2,7 @@
 
 On each ``plant/pantograph_state`` stamped at a control instant t_k (k % control_period_steps == 0)
 it draws y_k = x_k + v_k from the run's seeded generator (``sensor_rng(seed)``, the same stream as
-:class:`panto_sim.closed_loop.SensorStage`) and publishes ``sensors/displacement`` stamped t_k.
+the offline loop's :class:`panto_sim.sensors.SensorStage`) and publishes ``sensors/displacement`` stamped t_k.
 States at other steps are ignored; malformed, non-finite, wrong-size or repeated (stamp not newer)
 states are dropped and counted, so the generator never draws out of turn.
 """
@@ -15,20 +15,12 @@ from rclpy.node import Node
 from panto_msgs_py import convert, topics, wire
 from panto_msgs_py.node_support import (say, Diagnostics, ScenarioParameters, StampClock, check_dt_ns,
                                         declare_node_parameters, default_use_sim_time, deserialize, run_node)
-from panto_msgs_py.param_schema import param_field
-
-
-# Defaults come from LoopSettings, so the node and run_closed_loop can never drift apart.
-from panto_sim.closed_loop import LoopSettings as _LoopSettings  # noqa: E402
-_LOOP = {f.name: f.default for f in dataclasses.fields(_LoopSettings)}
+from panto_sim.sensors import SensorSettings, SensorStage
 
 
 @dataclasses.dataclass(frozen=True)
-class SensorParameters(ScenarioParameters):
-    """Parameters of the ``sensors`` node."""
-
-    sensor_noise_std: float = param_field(_LOOP['sensor_noise_std_m'], 'standard deviation of each displacement sensor', 'm', 0.0, 1.0,
-                                          read_only=True)
+class SensorParameters(ScenarioParameters, SensorSettings):
+    """Parameters of the ``sensors`` node: the scenario and :class:`~panto_sim.sensors.SensorSettings`."""
 
 
 class SensorNode(Node):
@@ -36,13 +28,10 @@ class SensorNode(Node):
         super().__init__('sensors', **node_options)
         self.params = p = declare_node_parameters(self, SensorParameters)
         default_use_sim_time(self)
-        from panto_sim.closed_loop import LoopSettings, SensorStage
         self.dt_ns = check_dt_ns(p)
         self.control_dt_ns = self.dt_ns * p.control_period_steps
         pantograph = p.load_pantograph()
-        settings = LoopSettings(catenary_stiffness_N_per_m=1.0, control=False, seed=p.seed,
-                                control_period_steps=p.control_period_steps, sensor_noise_std_m=p.sensor_noise_std)
-        self.stage = SensorStage(settings, pantograph.mass_count)
+        self.stage = SensorStage(p, pantograph.mass_count, p.seed)
         self.stage.prepare()
         self.names = topics.joint_names(pantograph.mass_count)
         self.last_ns = None

@@ -8,10 +8,17 @@ that noise to the true displacements. The random generator is passed in (one ``s
 
 The sensor holds no time state: ``measure`` draws one sample per call from the generator it was
 given, and the generator's state is the only thing that advances.
+
+:class:`SensorSettings` is the one definition of the sensors' settings (the ``sensors`` node's
+parameters and the offline loop's); :class:`SensorStage` is what both run at a control instant.
 """
+import dataclasses
+
 import numpy as np
 
 from panto_msgs_py.errors import PantoInputError, require_range
+from panto_msgs_py.param_check import check_fields
+from panto_msgs_py.param_schema import param_field
 
 #: Standard deviation of each displacement channel in m (Sec. IV-A: R = 1e-4 m^2).
 DEFAULT_NOISE_STD_M = 0.01
@@ -94,3 +101,34 @@ class DisplacementSensors:
             count = self._channel_count(count)
             std = self._std_by_count[count] = np.broadcast_to(self._noise_std_m, (count,))
         return std
+
+
+@dataclasses.dataclass(frozen=True)
+class SensorSettings:
+    """Settings of the displacement sensors; fields = the sensors node's parameters."""
+
+    sensor_noise_std: float = param_field(DEFAULT_NOISE_STD_M, 'standard deviation of each displacement sensor '
+                                          '(Sec. IV-A: R = sigma^2)', 'm', 0.0, 1.0, read_only=True)
+
+    def __post_init__(self):
+        check_fields(self)
+
+
+def sensor_rng(seed):
+    """The sensor noise generator of a run: first child of SeedSequence(seed) (one child per consumer)."""
+    return np.random.default_rng(np.random.SeedSequence(int(seed)).spawn(1)[0])
+
+
+class SensorStage:
+    """y_k = x_k + v_k on every mass at a control instant, from the run's seeded generator."""
+
+    def __init__(self, settings, mass_count, seed):
+        self.sensors = DisplacementSensors(settings.sensor_noise_std, rng=sensor_rng(seed))
+        self.mass_count = mass_count
+
+    def measure(self, true_displacements_m):
+        return self.sensors.measure(true_displacements_m)
+
+    def prepare(self):
+        """Draw the next measurement's noise ahead (the sensors node does it between states); same numbers."""
+        self.sensors.prepare(self.mass_count)

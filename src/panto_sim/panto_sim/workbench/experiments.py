@@ -1,21 +1,30 @@
 """``panto experiment paper``: Zhang et al. 2019, Section IV, reproduced offline.
 
-Plant + sensors + estimator + controller composed directly (panto_sim.closed_loop), on the
-Beijing-Tianjin line with the DSA380. Every controlled run is repeated over several sensor-noise
-seeds and reported as mean and spread, so that a point or two is not mistaken for a result; the
-passive runs do not depend on the seed (the plant is deterministic and u = 0).
+Every case is a :class:`~panto_sim.workbench.Scenario` run by :func:`~panto_sim.workbench.run` on
+the Beijing-Tianjin line with the DSA380; every figure of merit comes from panto_sim.metrics.
+Every controlled run is repeated over several sensor-noise seeds and reported as mean and spread,
+so that a point or two is not mistaken for a result; the passive runs do not depend on the seed
+(the plant is deterministic and u = 0). The gain is the one designed on the nominal pantograph;
+the perturbation cases run the Table 1 variants under that nominal estimator and gain.
 """
 import dataclasses
 import json
 import pathlib
+import sys
 import time
 
 import numpy as np
-import scipy.signal
 
-from panto_sim.closed_loop import rms, run_closed_loop
-from panto_sim.metrics import contact_force_statistics, lowpass, std_reduction_percent
-from panto_sim.scenario import ControllerDesignOptions, build_loop_settings, build_plant
+from panto_controller.actuation import derive_thresholds
+from panto_controller.control_law import ControllerSettings
+from panto_controller.hinf_lmi import paper_gain
+from panto_sim.metrics import (compare_runs, control_force_spectrum, count_actions, estimator_rmse_keys, inside,
+                               lowpass, run_figures)
+from panto_sim.workbench.design import build_plant
+from panto_sim.workbench.figures import pyplot, save_figure
+from panto_sim.workbench.loop import run
+from panto_sim.workbench.scenario import Scenario
+from panto_sim.workbench.tables import markdown_table
 
 PAPER = {
     'speeds': {'280': {'contact_force_std_reduction_percent': 29.55, 'collector_acceleration_std_reduction_percent': 23.20},
@@ -33,66 +42,20 @@ UNEVENNESS_SETTINGS = ((0.002, 10.0), (0.005, 10.0), (0.010, 10.0))
 SPEEDS = (280.0, 320.0, 360.0)
 
 
-def _section_mask(result):
-    return (result.position_m >= result.section_m[0]) & (result.position_m <= result.section_m[1])
+ESTIMATOR_RMSE_ORDER = estimator_rmse_keys(3)
 
 
-def acceleration_std(result):
-    """sigma of the collector acceleration (0-20 Hz, as the force) over the analysis section."""
-    filtered = lowpass(result.collector_acceleration_m_per_s2, 1.0 / result.dt_s)
-    return float(filtered[_section_mask(result)].std())
+def compare(passive, active):
+    """The figures of merit of one controlled run against its passive twin (two workbench Results)."""
+    return compare_runs(passive.statistics, active.statistics)
 
 
-ESTIMATOR_RMSE_ORDER = ('x1_m', 'x2_m', 'x3_m', 'x1_dot_m_per_s', 'x2_dot_m_per_s', 'x3_dot_m_per_s')
-
-
-def estimator_rmse(result):
-    """RMSE over the analysis section in the paper's order (Sec. IV-A): x1, x2, x3, x1', x2', x3'."""
-    mask = _section_mask(result)
-    displacement = result.estimated_state[mask][:, 0::2] - result.pantograph_displacement_m[mask]
-    velocity = result.estimated_state[mask][:, 1::2] - result.pantograph_velocity_m_per_s[mask]
-    return np.sqrt(np.mean(np.column_stack([displacement, velocity]) ** 2, axis=0))
-
-
-def dominant_frequency(result, span_m=48.0):
-    """Peak of the Welch spectrum (4 s Hann segments) of the commanded force between the end spans, Hz.
-
-    The two-span section alone (1-1.2 s) resolves only ~1 Hz; the long window resolves 0.25 Hz.
-    """
-    mask = (result.position_m >= span_m) & (result.position_m <= result.position_m[-1] - 0.5 * span_m)
-    force = result.commanded_force_N[mask]
-    segment = min(len(force), int(round(4.0 / result.dt_s)))
-    frequencies, power = scipy.signal.welch(force - force.mean(), fs=1.0 / result.dt_s, nperseg=segment)
-    return float(frequencies[1:][np.argmax(power[1:])]), frequencies, power
-
-
-def long_window_mean(result, span_m):
-    """Mean contact force between the end spans (all but the first and last span).
-
-    The paper's "the mean value remains unchanged" is a long-run property: over the two-span
-    analysis section (about 1 s at 360 km/h) the mean of a force whose control part has its
-    energy near 2 Hz still moves by +/-2 N from run to run; over the long window it does not.
-    """
-    mask = (result.position_m >= span_m) & (result.position_m <= result.position_m[-1] - 0.5 * span_m)
-    return float(result.contact_force_N[mask].mean())
-
-
-def compare(passive, active, span_m=48.0):
-    """The paper's figures of merit of one controlled run against its passive twin."""
-    p = contact_force_statistics(passive.position_m, passive.contact_force_N, 1.0 / passive.dt_s, passive.section_m)
-    a = contact_force_statistics(active.position_m, active.contact_force_N, 1.0 / active.dt_s, active.section_m)
-    mask = _section_mask(active)
-    return {
-        'contact_force_std_reduction_percent': std_reduction_percent(p['std_N'], a['std_N']),
-        'collector_acceleration_std_reduction_percent': std_reduction_percent(acceleration_std(passive), acceleration_std(active)),
-        'mean_force_change_N': long_window_mean(active, span_m) - long_window_mean(passive, span_m),
-        'section_mean_force_change_N': a['mean_force_N'] - p['mean_force_N'],
-        'passive_std_N': p['std_N'], 'active_std_N': a['std_N'],
-        'passive_mean_N': p['mean_force_N'], 'active_mean_N': a['mean_force_N'],
-        'passive_max_N': p['actual_max_N'], 'active_max_N': a['actual_max_N'],
-        'passive_min_N': p['actual_min_N'], 'active_min_N': a['actual_min_N'],
-        'control_force_rms_N': rms(active.commanded_force_N[mask]),
-    }
+def _controlled_entry(passive, active):
+    entry = compare(passive, active)
+    figures = active.statistics
+    entry['estimator_rmse'] = [figures['estimator_rmse'][key] for key in ESTIMATOR_RMSE_ORDER]
+    entry['dominant_frequency_Hz'] = figures['control_force_dominant_frequency_Hz']
+    return entry
 
 
 def _aggregate(entries):
@@ -112,7 +75,7 @@ class ExperimentOptions:
     spans: int = 12
     seeds: int = 3
     out_dir: pathlib.Path = pathlib.Path('runs') / 'experiment_paper'
-    design: ControllerDesignOptions = ControllerDesignOptions()
+    design: ControllerSettings = ControllerSettings()
     figures: bool = True
     progress: bool = True
 
@@ -126,62 +89,59 @@ def run_paper_experiments(options=ExperimentOptions()):
 
     def log(text):
         if options.progress:
-            import sys
             print(f'[{time.perf_counter() - started:6.1f} s] {text}', file=sys.stderr, flush=True)
 
-    nominal_settings = None
+    nominal = Scenario(spans=options.spans, control=True, controller_settings=options.design)
+    threshold_entries = []
     for speed in SPEEDS:
-        plant = build_plant(speed_kmh=speed, spans=options.spans)
-        if nominal_settings is None:
-            nominal_settings = build_loop_settings(plant, control=True, seed=0, options=options.design)
-            report['gain'] = {'K': list(nominal_settings.K), 'gamma': nominal_settings.gamma,
-                              'catenary_stiffness_N_per_m': nominal_settings.catenary_stiffness_N_per_m}
-        passive = run_closed_loop(plant, nominal_settings.replace(control=False))
-        log(f'{speed:g} km/h passive: sigma = {passive.statistics()["std_N"]:.2f} N')
+        base = nominal.replace(speed_kmh=speed)
+        plant = build_plant(base)
+        passive = run(base.replace(control=False), plant=plant)
+        log(f'{speed:g} km/h passive: sigma = {passive.statistics["std_N"]:.2f} N')
         entries = []
         for seed in seeds:
-            active = run_closed_loop(plant, nominal_settings.replace(seed=seed))
-            entry = compare(passive, active)
-            entry['estimator_rmse'] = estimator_rmse(active).tolist()
-            entry['dominant_frequency_Hz'] = dominant_frequency(active)[0]
-            entries.append(entry)
+            active = run(base.replace(seed=seed), plant=plant)
+            if 'gain' not in report:
+                report['gain'] = {'K': list(active.gain.K), 'gamma': active.gain.gamma,
+                                  'catenary_stiffness_N_per_m': active.catenary_stiffness_N_per_m}
+            entries.append(_controlled_entry(passive, active))
             if seed == 0:
                 figures[speed] = (passive, active)
             if speed == 280.0:
-                from panto_controller.actuation import count_actions, derive_thresholds
-                thresholds = derive_thresholds(active.commanded_force_N[1:])
-                thresholded = run_closed_loop(plant, nominal_settings.replace(seed=seed, threshold=True,
-                                                                               thresholds_N=thresholds))
+                thresholds = derive_thresholds(active.series.commanded_force_N[1:])
+                thresholded = run(base.replace(seed=seed, threshold=True, thresholds_N=thresholds), plant=plant)
                 t_entry = compare(passive, thresholded)
-                actions, longest = count_actions(thresholded.commanded_force_N[_section_mask(thresholded)], plant.dt)
+                mask = inside(thresholded.series.position_m, thresholded.series.section_m)
+                actions, longest = count_actions(thresholded.series.commanded_force_N[mask], plant.dt)
                 t_entry.update({'actuator_actions': actions, 'longest_interval_s': longest,
                                 'u_s_N': thresholds[0], 'u_h_N': thresholds[1], 'u_l_N': thresholds[2]})
-                report.setdefault('_threshold_entries', []).append(t_entry)
+                threshold_entries.append(t_entry)
                 if seed == 0:
                     figures['threshold'] = (passive, active, thresholded)
         report[f'{speed:g}'] = _aggregate(entries)
         # Beyond the paper: its printed gain (Sec. IV-B) on this plant, with this estimator.
-        from panto_controller.hinf_lmi import paper_gain
-        paper_settings = nominal_settings.replace(K=tuple(float(v) for v in paper_gain()))
-        report[f'paper_gain_{speed:g}'] = _aggregate([compare(passive, run_closed_loop(plant, paper_settings.replace(seed=seed)))
+        paper = base.replace(gain_K=tuple(float(v) for v in paper_gain()))
+        report[f'paper_gain_{speed:g}'] = _aggregate([compare(passive, run(paper.replace(seed=seed), plant=plant))
                                                       for seed in seeds])
-        log(f'{speed:g} km/h active: sigma reduction = {report[f"{speed:g}"]["contact_force_std_reduction_percent"]:.2f} %')
-    report['threshold_280'] = _aggregate(report.pop('_threshold_entries'))
+        log(f'{speed:g} km/h active: sigma reduction = '
+            f'{report[f"{speed:g}"]["contact_force_std_reduction_percent"]:.2f} %')
+    report['threshold_280'] = _aggregate(threshold_entries)
 
     report['perturbation_280'] = {}
     for case in ('dsa380_case1', 'dsa380_case2'):
-        plant = build_plant(speed_kmh=280.0, spans=options.spans, pantograph=case)
-        passive = run_closed_loop(plant, nominal_settings.replace(control=False), model_pantograph=_nominal())
-        entries = [compare(passive, run_closed_loop(plant, nominal_settings.replace(seed=seed), model_pantograph=_nominal()))
-                   for seed in seeds]
+        base = nominal.replace(pantograph=case, model_pantograph=nominal.pantograph)
+        plant = build_plant(base)
+        passive = run(base.replace(control=False), plant=plant)
+        entries = [compare(passive, run(base.replace(seed=seed), plant=plant)) for seed in seeds]
         report['perturbation_280'][case] = _aggregate(entries)
         log(f'{case}: sigma reduction = {report["perturbation_280"][case]["contact_force_std_reduction_percent"]:.2f} %')
 
     report['unevenness_280'] = []
     for amplitude, wavelength in UNEVENNESS_SETTINGS:
-        plant = build_plant(speed_kmh=280.0, spans=options.spans, unevenness=(amplitude, wavelength))
-        passive = run_closed_loop(plant, nominal_settings.replace(control=False))
-        entries = [compare(passive, run_closed_loop(plant, nominal_settings.replace(seed=seed))) for seed in seeds]
+        base = nominal.replace(unevenness=(amplitude, wavelength))
+        plant = build_plant(base)
+        passive = run(base.replace(control=False), plant=plant)
+        entries = [compare(passive, run(base.replace(seed=seed), plant=plant)) for seed in seeds]
         entry = _aggregate(entries)
         entry.update({'amplitude_m': amplitude, 'wavelength_m': wavelength})
         report['unevenness_280'].append(entry)
@@ -193,15 +153,10 @@ def run_paper_experiments(options=ExperimentOptions()):
     return report
 
 
-def _nominal():
-    from panto_msgs_py.pantograph import load_pantograph
-    return load_pantograph('dsa380')
-
-
 def write_figures(out_dir, figures):
-    import matplotlib
-    matplotlib.use('Agg')
-    import matplotlib.pyplot as plt
+    """Figs. 8, 9, 11 and 13 of the paper from the runs of seed 0; returns the PNG paths."""
+    plt = pyplot()
+    figures = {key: tuple(result.series for result in value) for key, value in figures.items()}
     out_dir = pathlib.Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     written = []
@@ -217,11 +172,11 @@ def write_figures(out_dir, figures):
         axis.legend(loc='upper right')
     axes[-1].set_xlabel('position [m]')
     figure.tight_layout()
-    written.append(_save(figure, out_dir / 'fig09_contact_force.png'))
+    written.append(save_figure(figure, out_dir / 'fig09_contact_force.png'))
 
     passive, active = figures[360.0]
     figure, axes = plt.subplots(2, 3, figsize=(12, 6))
-    mask = _section_mask(active)
+    mask = inside(active.position_m, active.section_m)
     t = active.time_s[mask]
     names = ['x1', 'x2', 'x3']
     for i in range(3):
@@ -234,21 +189,23 @@ def write_figures(out_dir, figures):
         axes[1, i].set_title(f'{names[i]} velocity [m/s]')
     axes[0, 0].legend()
     figure.tight_layout()
-    written.append(_save(figure, out_dir / 'fig08_estimator_360kmh.png'))
+    written.append(save_figure(figure, out_dir / 'fig08_estimator_360kmh.png'))
 
     figure, axes = plt.subplots(2, 1, figsize=(10, 6))
     for speed in SPEEDS:
         _, active = figures[speed]
-        mask = _section_mask(active)
+        mask = inside(active.position_m, active.section_m)
         axes[0].plot(active.time_s[mask], active.commanded_force_N[mask], label=f'{speed:g} km/h', linewidth=0.7)
-        peak, frequencies, power = dominant_frequency(active)
+        frequencies, power = control_force_spectrum(active.commanded_force_N, active.position_m, active.span_m,
+                                                    active.dt_s)
+        peak = frequencies[1:][np.argmax(power[1:])]
         axes[1].semilogy(frequencies, power, label=f'{speed:g} km/h (peak {peak:.2f} Hz)')
     axes[0].set_ylabel('control force [N]')
     axes[1].set_xlim(0, 20)
     axes[1].set_xlabel('frequency [Hz]')
     axes[1].legend()
     figure.tight_layout()
-    written.append(_save(figure, out_dir / 'fig11_control_force_spectrum.png'))
+    written.append(save_figure(figure, out_dir / 'fig11_control_force_spectrum.png'))
 
     passive, active, thresholded = figures['threshold']
     figure, axes = plt.subplots(2, 1, figsize=(10, 6), sharex=True)
@@ -260,22 +217,15 @@ def write_figures(out_dir, figures):
     axes[1].legend()
     axes[1].set_xlabel('position [m]')
     figure.tight_layout()
-    written.append(_save(figure, out_dir / 'fig13_thresholded_280kmh.png'))
+    written.append(save_figure(figure, out_dir / 'fig13_thresholded_280kmh.png'))
     return written
-
-
-def _save(figure, path):
-    import matplotlib.pyplot as plt
-    figure.savefig(path, dpi=110)
-    plt.close(figure)
-    return str(path)
 
 
 def _pm(mean, spread, digits=2):
     return f'{mean:.{digits}f} ± {spread:.{digits}f}'
 
 
-def markdown_table(report):
+def experiment_table(report):
     rows = []
     for speed in ('280', '320', '360'):
         entry = report[speed]
@@ -320,11 +270,8 @@ def markdown_table(report):
         rows.append((f"unevenness A = {entry['amplitude_m'] * 1e3:g} mm, λ = {entry['wavelength_m']:g} m: σ(F) reduction [%]",
                      paper_value, _pm(entry['contact_force_std_reduction_percent'],
                                       entry['contact_force_std_reduction_percent_spread'])))
-    width = max(len(r[0]) for r in rows)
-    lines = [f"| {'quantity'.ljust(width)} | paper | panto (mean ± spread over {len(report['seeds'])} seeds) |",
-             f"|{'-' * (width + 2)}|-------|------|"]
-    lines += [f'| {name.ljust(width)} | {paper} | {ours} |' for name, paper, ours in rows]
-    return '\n'.join(lines)
+    return '\n'.join(markdown_table(rows, ['quantity', 'paper',
+                                           f"panto (mean ± spread over {len(report['seeds'])} seeds)"]))
 
 
 def to_json(report):

@@ -1,53 +1,50 @@
 """``panto report RUN.mcap [OTHER.mcap ...]``: what a recorded run says, without re-simulating.
 
-For each run (an MCAP file written by the offline runner or the recorder node):
-
-* the EN 50318 statistics, computed by the same :func:`panto_sim.metrics.en50318_statistics` the
-  plant's runner uses, on the recorded ``plant/contact_force`` (force.z), the positions of
-  ``plant/contact_point`` (point.x) and the uplift of ``plant/support_uplift``, at the sample
-  rate 1/dt and over the central ``analysis_spans`` spans of the line (from the ``panto_run``
-  metadata; else from the support names, the span and the first contact position), so a run's
-  report equals ``RunResult.statistics()`` of the same run;
-* the control force (``controller/actuator_force``): RMS and dominant frequency (peak of the
-  Welch PSD, mean removed); the actuator actions (``count_actions`` on ``plant/applied_force``:
-  number of switches, longest hold);
-* the estimator RMSE of the 6 (2n) states when both ``plant/pantograph_state`` (truth) and
-  ``estimator/state`` are present, over the whole run, matched by stamp.
+Each run (an MCAP file written by the offline runner or the recorder node) is read back into the
+same time-series type the offline runner returns (:class:`panto_sim.offline.RunResult`) on the
+contact-force stamps: positions from ``plant/contact_point``, the contact force, the collector
+acceleration, the commanded force (``controller/actuator_force``, held between control instants),
+the support uplifts, the true pantograph state and the estimates (``estimator/state``, at the
+control instants). Its figures of merit are then those of :func:`panto_sim.metrics.run_figures`,
+the very function ``panto simulate`` prints, over the section recorded in the ``panto_run``
+metadata (else the central ``analysis_spans`` spans of the geometry found in the file).
 
 With two runs or more, the first passive run is the reference (passive: metadata ``control`` is
-``passive`` or ``off``; without metadata, the commanded-force RMS is below 1e-9 N) and every
-other run is compared with it: sigma of the contact force (0-20 Hz, section), sigma of the
-collector acceleration (unfiltered, section), both as reductions in % of the passive value, and
-the change of the mean contact force.
+``off`` or ``passive``; without metadata, the commanded-force RMS is below 1e-9 N) and every other
+run is compared with it by :func:`panto_sim.metrics.compare_runs`, the function ``panto experiment``
+uses.
 
 Figures (PNG) and a Markdown summary go to ``runs/`` (``--out-dir``); ``--json`` prints one JSON
 object. Bad input (missing file, not an MCAP file, no contact force) is one line, exit status 2.
 """
-import argparse
 import json
 import math
 import pathlib
 import struct
-import sys
 
 import numpy as np
+from mcap.exceptions import McapError
 
 from panto_msgs_py import topics as T
-from panto_msgs_py.errors import EXIT_BAD_INPUT, PantoInputError
+from panto_msgs_py.errors import PantoInputError
+from panto_msgs_py.recording import read_run
+from panto_msgs_py.topics import resolve_topic_name
+from panto_sim.metrics import (DEFAULT_ANALYSIS_SPANS, STATISTIC_KEYS, central_section, compare_runs, lowpass, rms,
+                               run_figures)
+from panto_sim.offline import RunResult
+from panto_sim.params import load_line
+from panto_sim.workbench.figures import pyplot, save_figure
+from panto_sim.workbench.tables import markdown_table
 
 MCAP_MAGIC = b'\x89MCAP0\r\n'
 DEFAULT_OUT_DIR = pathlib.Path('runs')
 PASSIVE_COMMAND_RMS_N = 1e-9
-DEFAULT_ANALYSIS_SPANS = 2
 
 
 # ----------------------------------------------------------------------------------- loading
 
 def _read(path):
     """read_run with every failure turned into one line."""
-    from mcap.exceptions import McapError
-
-    from panto_msgs_py.recording import read_run
     path = pathlib.Path(path)
     if not path.exists():
         raise PantoInputError(f'{path}: no such file')
@@ -67,7 +64,6 @@ def _read(path):
 
 def _has(data, topic):
     """Is ``topic`` (relative or absolute) in a :class:`~panto_msgs_py.recording.RunData`?"""
-    from panto_msgs_py.topics import resolve_topic_name
     return topic in data or resolve_topic_name(topic) in data
 
 
@@ -100,8 +96,16 @@ def _aligned(reference_t, t, values):
     return out
 
 
+def _held(values):
+    """NaN rows replaced by the last value before them (a command holds between control instants)."""
+    values = np.asarray(values, dtype=float)
+    index = np.where(np.isfinite(values), np.arange(len(values)), 0)
+    np.maximum.accumulate(index, out=index)
+    return values[index]
+
+
 class Run:
-    """One recorded run, as arrays on the contact-force stamps."""
+    """One recorded run: its metadata and its time series as a RunResult on the contact-force stamps."""
 
     def __init__(self, path):
         self.path = str(path)
@@ -115,11 +119,12 @@ class Run:
         self.complete = bool(data.complete)
         self.dt_s = self._dt_s()
         self.position_m = self._series(T.CONTACT_POINT, 'x', required=True)
-        self.acceleration = self._series(T.COLLECTOR_ACCELERATION, 'z')
         self.commanded_N = self._series(T.ACTUATOR_FORCE, 'z')
-        self.applied_N = self._series(T.APPLIED_FORCE, 'z')
         self.support_positions_m, self.support_uplift_m = self._supports()
+        self.span_m = self._span_m()
         self.section_m = self._section()
+        self.analysis_spans = int(_meta_float(self.meta, 'analysis_spans') or DEFAULT_ANALYSIS_SPANS)
+        self.series = self._run_result()
 
     # -- raw series
     def _series(self, topic, field, required=False):
@@ -129,6 +134,36 @@ class Run:
             return None
         entry = self.data[topic]
         return _aligned(self.t_ns, entry['t_ns'], entry[field])
+
+    def _or_nan(self, values, shape=()):
+        return values if values is not None else np.full((len(self.t_ns),) + shape, np.nan)
+
+    def _run_result(self):
+        masses = len(self.data[T.PANTOGRAPH_STATE].get('names', ())) if _has(self.data, T.PANTOGRAPH_STATE) else 0
+        true_position = self._or_nan(self._series(T.PANTOGRAPH_STATE, 'position'), (masses,))
+        true_velocity = self._or_nan(self._series(T.PANTOGRAPH_STATE, 'velocity'), (masses,))
+        estimated = None
+        if _has(self.data, T.ESTIMATOR_STATE) and self.data[T.ESTIMATOR_STATE]['count']:
+            position = self._series(T.ESTIMATOR_STATE, 'position')
+            velocity = self._series(T.ESTIMATOR_STATE, 'velocity')
+            estimated = np.empty((len(self.t_ns), 2 * position.shape[1]))
+            estimated[:, 0::2] = position
+            estimated[:, 1::2] = velocity
+        commanded = _held(self.commanded_N) if self.commanded_N is not None else np.zeros(len(self.t_ns))
+        uplift = self.support_uplift_m
+        return RunResult(
+            dt_s=self.dt_s, speed_kmh=_meta_float(self.meta, 'speed_kmh') or float('nan'), time_s=self.t_ns / 1e9,
+            position_m=self.position_m, contact_force_N=self.contact_force_N,
+            collector_acceleration_m_per_s2=self._or_nan(self._series(T.COLLECTOR_ACCELERATION, 'z')),
+            pantograph_displacement_m=true_position, pantograph_velocity_m_per_s=true_velocity,
+            commanded_force_N=commanded, applied_force_N=self._or_nan(self._series(T.APPLIED_FORCE, 'z')),
+            wire_height_m=self._or_nan(self._series(T.CONTACT_POINT, 'z')),
+            support_positions_m=self.support_positions_m,
+            support_uplift_max_m=uplift.max(axis=0) if uplift.shape[0] else np.full(uplift.shape[1], -np.inf),
+            section_m=self.section_m, span_m=self.span_m,
+            line_length_m=_meta_float(self.meta, 'line_length_m') or float('nan'),
+            uplift_force_N=_meta_float(self.meta, 'uplift_force_N') or float('nan'),
+            estimated_state=estimated)
 
     def _dt_s(self):
         dt = _meta_float(self.meta, 'dt_s')
@@ -144,12 +179,13 @@ class Run:
         span = _meta_float(self.meta, 'span_m')
         if span is None and self.meta.get('line'):
             try:
-                from panto_sim.params import load_line
                 span = float(load_line(self.meta['line']).span_m)
             except PantoInputError:
                 span = None
         if span is None and self.position_m is not None and np.isfinite(self.position_m[0]):
             span = 2.0 * float(self.position_m[0])   # the runner starts half a span into the line
+        if span is None:
+            raise PantoInputError(f'{self.path}: cannot tell the span length (no panto_run metadata)')
         return span
 
     def _supports(self):
@@ -162,23 +198,21 @@ class Run:
             span = self._span_m()
             names = entry.get('names', [])
             indices = [int(n.split('_')[-1]) if n.startswith('support_') else i for i, n in enumerate(names)]
-            positions = [span * i for i in indices] if span is not None else [float('nan')] * uplift.shape[1]
+            positions = [span * i for i in indices]
         uplift = np.where(np.isfinite(uplift), uplift, -np.inf)   # a missing row never sets the maximum
         return np.asarray(positions, dtype=float), uplift
 
     def _section(self):
-        from panto_sim.metrics import central_section
         section = _meta_json(self.meta, 'analysis_section_m')
         if section is not None and len(section) == 2:
             return float(section[0]), float(section[1])
-        span = self._span_m()
         length = _meta_float(self.meta, 'line_length_m')
         if length is None and self.support_positions_m.size:
             length = float(np.nanmax(self.support_positions_m))
-        if span is None or length is None:
+        if length is None:
             raise PantoInputError(f'{self.path}: cannot tell the line geometry (no panto_run metadata, no supports)')
         spans = int(_meta_float(self.meta, 'analysis_spans') or DEFAULT_ANALYSIS_SPANS)
-        return central_section(length, span, spans)
+        return central_section(length, self.span_m, spans)
 
     # -- derived
     @property
@@ -192,64 +226,10 @@ class Run:
             return True
         if control == 'on':
             return False
-        return self.commanded_N is None or _rms(np.nan_to_num(self.commanded_N)) < PASSIVE_COMMAND_RMS_N
-
-    def statistics(self):
-        from panto_sim.metrics import en50318_statistics
-        return en50318_statistics(self.position_m, self.contact_force_N, self.support_uplift_m,
-                                  self.support_positions_m, 1.0 / self.dt_s, self.section_m)
-
-    def acceleration_std(self):
-        if self.acceleration is None:
-            return None
-        values = self.acceleration[self.inside]
-        values = values[np.isfinite(values)]
-        return float(values.std()) if values.size else None
-
-    def control_force(self):
-        if self.commanded_N is None:
-            return None
-        command = self.commanded_N[np.isfinite(self.commanded_N)]
-        out = {'rms_N': _rms(command), 'max_abs_N': float(np.max(np.abs(command))) if command.size else 0.0,
-               'dominant_frequency_Hz': None}
-        frequencies, psd = _welch(command, 1.0 / self.dt_s)
-        if psd is not None and psd[1:].size and np.max(psd[1:]) > 0:
-            out['dominant_frequency_Hz'] = float(frequencies[1 + int(np.argmax(psd[1:]))])
-        return out
-
-    def actuator_actions(self):
-        from panto_controller.actuation import count_actions
-        if self.applied_N is None:
-            return None
-        applied = self.applied_N[np.isfinite(self.applied_N)]
-        switches, longest = count_actions(applied, self.dt_s)
-        return {'switches': switches, 'longest_interval_s': longest}
-
-    def estimator_rmse(self):
-        """RMSE of each state [x1, x1', ..., xn, xn'] (m, m/s) over the stamps present in both."""
-        if not _has(self.data, T.ESTIMATOR_STATE) or not _has(self.data, T.PANTOGRAPH_STATE):
-            return None
-        estimate, truth = self.data[T.ESTIMATOR_STATE], self.data[T.PANTOGRAPH_STATE]
-        if estimate['count'] == 0:
-            return None
-        true_position = _aligned(estimate['t_ns'], truth['t_ns'], truth['position'])
-        true_velocity = _aligned(estimate['t_ns'], truth['t_ns'], truth['velocity'])
-        rows = np.all(np.isfinite(true_position), axis=1) & np.all(np.isfinite(true_velocity), axis=1)
-        if not rows.any():
-            return None
-        names = estimate.get('names') or truth.get('names')
-        out = {}
-        for j, name in enumerate(names):
-            for label, est, tru in (('position_m', estimate['position'], true_position),
-                                    ('velocity_m_per_s', estimate['velocity'], true_velocity)):
-                if est.shape[1] <= j:
-                    continue
-                error = est[rows, j] - tru[rows, j]
-                out[f'{name}.{label}'] = _rms(error)
-        return out
+        return self.commanded_N is None or rms(np.nan_to_num(self.commanded_N)) < PASSIVE_COMMAND_RMS_N
 
     def estimates(self):
-        """(t_s, estimate positions, velocities, true positions, velocities) or None."""
+        """(t_s, estimate positions, velocities, true positions, velocities, names) at the estimate stamps, or None."""
         if not _has(self.data, T.ESTIMATOR_STATE) or not _has(self.data, T.PANTOGRAPH_STATE):
             return None
         estimate, truth = self.data[T.ESTIMATOR_STATE], self.data[T.PANTOGRAPH_STATE]
@@ -258,13 +238,9 @@ class Run:
                 _aligned(estimate['t_ns'], truth['t_ns'], truth['velocity']), estimate.get('names', []))
 
 
-def _rms(values):
-    values = np.asarray(values, dtype=float)
-    return float(math.sqrt(np.mean(values * values))) if values.size else 0.0
-
-
 def _welch(values, sample_rate_hz):
-    import scipy.signal
+    """Welch PSD of a whole record for the spectra figure (the dominant frequency is metrics'), or (None, None)."""
+    import scipy.signal          # lazy: only the figures need it here
     values = np.asarray(values, dtype=float)
     values = values[np.isfinite(values)]
     if values.size < 16:
@@ -275,9 +251,9 @@ def _welch(values, sample_rate_hz):
 # ---------------------------------------------------------------------------------- analysis
 
 def analyse(run):
-    """The report of one run as a JSON-able dict."""
+    """The report of one run as a JSON-able dict; ``statistics`` holds what ``panto simulate --json`` prints."""
     meta = run.meta
-    entry = {
+    return {
         'path': run.path, 'name': run.name, 'complete': run.complete,
         'role': 'passive' if run.is_passive else 'active',
         'mode': meta.get('mode'), 'line': meta.get('line'), 'pantograph': meta.get('pantograph'),
@@ -285,31 +261,14 @@ def analyse(run):
         'parameter_digest': meta.get('parameter_digest'),
         'steps': int(len(run.t_ns) - 1), 'dt_s': run.dt_s,
         'analysis_section_m': list(run.section_m),
-        'statistics': run.statistics(),
-        'collector_acceleration_std_m_per_s2': run.acceleration_std(),
-        'control_force': run.control_force(),
-        'actuator_actions': run.actuator_actions(),
-        'estimator_rmse': run.estimator_rmse(),
+        'statistics': run_figures(run.series, run.analysis_spans),
     }
-    return entry
 
 
 def compare(passive, active):
-    """Reduction of ``active`` against ``passive`` (two :func:`analyse` entries)."""
-    from panto_sim.metrics import std_reduction_percent
-    p, a = passive['statistics'], active['statistics']
-    out = {
-        'passive': passive['name'], 'active': active['name'],
-        'contact_force_std_passive_N': p['std_N'], 'contact_force_std_active_N': a['std_N'],
-        'contact_force_std_reduction_percent': std_reduction_percent(p['std_N'], a['std_N']),
-        'mean_force_change_N': a['mean_force_N'] - p['mean_force_N'],
-        'mean_force_change_percent': 100.0 * (a['mean_force_N'] - p['mean_force_N']) / p['mean_force_N'],
-    }
-    pa, aa = passive['collector_acceleration_std_m_per_s2'], active['collector_acceleration_std_m_per_s2']
-    out['collector_acceleration_std_passive_m_per_s2'] = pa
-    out['collector_acceleration_std_active_m_per_s2'] = aa
-    out['collector_acceleration_std_reduction_percent'] = (std_reduction_percent(pa, aa)
-                                                           if pa is not None and aa is not None and pa > 0 else None)
+    """``active`` against ``passive`` (two :func:`analyse` entries): :func:`panto_sim.metrics.compare_runs`."""
+    out = {'passive': passive['name'], 'active': active['name']}
+    out.update(compare_runs(passive['statistics'], active['statistics']))
     return out
 
 
@@ -328,17 +287,9 @@ def build_report(paths):
 
 # ----------------------------------------------------------------------------------- figures
 
-def _pyplot():
-    import matplotlib
-    matplotlib.use('Agg')
-    import matplotlib.pyplot as plt
-    return plt
-
-
 def write_figures(runs, report, out_dir, stem):
     """Contact force vs position, spectra, estimate vs truth; returns the PNG paths written."""
-    from panto_sim.metrics import lowpass
-    plt = _pyplot()
+    plt = pyplot()
     out_dir = pathlib.Path(out_dir)
     written = []
 
@@ -354,17 +305,14 @@ def write_figures(runs, report, out_dir, stem):
     axis.legend(loc='upper right', fontsize=8)
     axis.grid(True, linewidth=0.3)
     figure.tight_layout()
-    path = out_dir / f'{stem}_contact_force.png'
-    figure.savefig(path, dpi=110)
-    plt.close(figure)
-    written.append(str(path))
+    written.append(save_figure(figure, out_dir / f'{stem}_contact_force.png'))
 
     figure, axes = plt.subplots(1, 2, figsize=(10, 4))
     for run in runs:
         frequencies, psd = _welch(run.contact_force_N[run.inside], 1.0 / run.dt_s)
         if psd is not None:
             axes[0].semilogy(frequencies, psd, linewidth=0.8, label=run.name)
-        if run.commanded_N is not None and _rms(np.nan_to_num(run.commanded_N)) > PASSIVE_COMMAND_RMS_N:
+        if run.commanded_N is not None and rms(np.nan_to_num(run.commanded_N)) > PASSIVE_COMMAND_RMS_N:
             frequencies, psd = _welch(run.commanded_N, 1.0 / run.dt_s)
             if psd is not None:
                 axes[1].semilogy(frequencies, psd, linewidth=0.8, label=run.name)
@@ -377,10 +325,7 @@ def write_figures(runs, report, out_dir, stem):
         if axis.lines:
             axis.legend(fontsize=8)
     figure.tight_layout()
-    path = out_dir / f'{stem}_spectra.png'
-    figure.savefig(path, dpi=110)
-    plt.close(figure)
-    written.append(str(path))
+    written.append(save_figure(figure, out_dir / f'{stem}_spectra.png'))
 
     with_estimates = [(run, run.estimates()) for run in runs if run.estimates() is not None]
     if with_estimates:
@@ -400,10 +345,7 @@ def write_figures(runs, report, out_dir, stem):
         axes[-1, 1].set_xlabel('time [s]')
         figure.suptitle(f'estimate vs truth: {run.name}')
         figure.tight_layout()
-        path = out_dir / f'{stem}_estimates.png'
-        figure.savefig(path, dpi=110)
-        plt.close(figure)
-        written.append(str(path))
+        written.append(save_figure(figure, out_dir / f'{stem}_estimates.png'))
     return written
 
 
@@ -417,63 +359,54 @@ def _fmt(value, digits=3):
     return str(value)
 
 
-def _table(rows, headers):
-    widths = [max(len(str(h)), *(len(str(r[i])) for r in rows)) for i, h in enumerate(headers)]
-    lines = ['| ' + ' | '.join(str(h).ljust(w) for h, w in zip(headers, widths)) + ' |',
-             '|' + '|'.join('-' * (w + 2) for w in widths) + '|']
-    lines += ['| ' + ' | '.join(str(c).ljust(w) for c, w in zip(row, widths)) + ' |' for row in rows]
-    return lines
-
-
 def format_report(report):
     """The report as Markdown lines (printed on stdout and written to the summary file)."""
-    from panto_sim.metrics import STATISTIC_KEYS
     entries = report['runs']
     names = [e['name'] for e in entries]
     lines = ['# panto report', '']
     rows = [[e['name'], e['role'], e['mode'] or '-', e['line'] or '-', _fmt(e['speed_kmh'], 1), e['seed'] or '-',
              e['steps'], 'yes' if e['complete'] else 'cut short'] for e in entries]
-    lines += _table(rows, ['run', 'role', 'mode', 'line', 'km/h', 'seed', 'steps', 'file'])
+    lines += markdown_table(rows, ['run', 'role', 'mode', 'line', 'km/h', 'seed', 'steps', 'file'])
     section = entries[0]['analysis_section_m']
     lines += ['', f'## EN 50318 statistics (section {section[0]:g}-{section[1]:g} m, 0-20 Hz)', '']
-    rows = [[key] + [_fmt(e['statistics'][key]) for e in entries] for key in STATISTIC_KEYS]
-    rows.append(['collector_acceleration_std_m_per_s2'] + [_fmt(e['collector_acceleration_std_m_per_s2']) for e in entries])
-    lines += _table(rows, ['statistic'] + names)
+    keys = STATISTIC_KEYS + ('collector_acceleration_std_m_per_s2', 'long_window_mean_force_N')
+    rows = [[key] + [_fmt(e['statistics'][key]) for e in entries] for key in keys]
+    rows.append(['std_N over every 2-span window'] + [
+        f"{_fmt(e['statistics']['std_N_window_range'][0])}-{_fmt(e['statistics']['std_N_window_range'][1])}"
+        for e in entries])
+    lines += markdown_table(rows, ['statistic'] + names)
     for c in report['comparisons']:
         lines += ['', f'## {c["active"]} against {c["passive"]}', '']
-        rows = [['contact force sigma', _fmt(c['contact_force_std_passive_N']), _fmt(c['contact_force_std_active_N']),
+        rows = [['contact force sigma (section)', _fmt(c['passive_std_N']), _fmt(c['active_std_N']),
                  _fmt(c['contact_force_std_reduction_percent'], 1) + ' %'],
-                ['collector acceleration sigma', _fmt(c['collector_acceleration_std_passive_m_per_s2']),
-                 _fmt(c['collector_acceleration_std_active_m_per_s2']),
+                ['collector acceleration sigma (section, 0-20 Hz)', '', '',
                  _fmt(c['collector_acceleration_std_reduction_percent'], 1) + ' %'],
-                ['mean contact force change', '', _fmt(c['mean_force_change_N']) + ' N',
-                 _fmt(c['mean_force_change_percent'], 2) + ' %']]
-        lines += _table(rows, ['quantity', 'passive', 'active', 'reduction / change'])
-    lines += ['', '## control and actuator', '']
-    rows = []
-    for e in entries:
-        control, actions = e['control_force'] or {}, e['actuator_actions'] or {}
-        rows.append([e['name'], _fmt(control.get('rms_N')), _fmt(control.get('max_abs_N')),
-                     _fmt(control.get('dominant_frequency_Hz'), 2), _fmt(actions.get('switches')),
-                     _fmt(actions.get('longest_interval_s'))])
-    lines += _table(rows, ['run', 'u RMS [N]', 'max |u| [N]', 'dominant f [Hz]', 'actuator switches',
-                           'longest hold [s]'])
-    with_rmse = [e for e in entries if e['estimator_rmse']]
+                ['mean contact force change (long window)', '', '', _fmt(c['mean_force_change_N']) + ' N'],
+                ['mean contact force change (section)', _fmt(c['passive_mean_N']), _fmt(c['active_mean_N']),
+                 _fmt(c['section_mean_force_change_N']) + ' N']]
+        lines += markdown_table(rows, ['quantity', 'passive', 'active', 'reduction / change'])
+    lines += ['', '## control force (section; dominant frequency over the long window)', '']
+    rows = [[e['name'], _fmt(e['statistics']['control_force_rms_N']), _fmt(e['statistics']['control_force_max_abs_N']),
+             _fmt(e['statistics']['control_force_dominant_frequency_Hz'], 2), _fmt(e['statistics']['actuator_switches']),
+             _fmt(e['statistics']['actuator_longest_hold_s'])] for e in entries]
+    lines += markdown_table(rows, ['run', 'u RMS [N]', 'max |u| [N]', 'dominant f [Hz]', 'switches', 'longest hold [s]'])
+    with_rmse = [e for e in entries if e['statistics']['estimator_rmse']]
     if with_rmse:
-        lines += ['', '## estimator RMSE (whole run; m, m/s)', '']
-        keys = list(with_rmse[0]['estimator_rmse'])
-        rows = [[key] + [_fmt(e['estimator_rmse'].get(key), 5) for e in with_rmse] for key in keys]
-        lines += _table(rows, ['state'] + [e['name'] for e in with_rmse])
+        lines += ['', '## estimator RMSE (section; m, m/s)', '']
+        keys = list(with_rmse[0]['statistics']['estimator_rmse'])
+        rows = [[key] + [_fmt(e['statistics']['estimator_rmse'].get(key), 5) for e in with_rmse] for key in keys]
+        lines += markdown_table(rows, ['state'] + [e['name'] for e in with_rmse])
     if report.get('figures'):
         lines += ['', '## figures', ''] + [f'![{pathlib.Path(p).stem}]({pathlib.Path(p).name})' for p in report['figures']]
     return lines
 
 
-def _clean(value):
+def json_clean(value):
+    """``value`` with numpy scalars as Python numbers and NaN/infinities as None (strict JSON)."""
     if isinstance(value, dict):
-        return {key: _clean(item) for key, item in value.items()}
+        return {key: json_clean(item) for key, item in value.items()}
     if isinstance(value, (list, tuple)):
-        return [_clean(item) for item in value]
+        return [json_clean(item) for item in value]
     if isinstance(value, np.generic):
         value = value.item()
     if isinstance(value, float) and not math.isfinite(value):
@@ -481,55 +414,21 @@ def _clean(value):
     return value
 
 
-# ---------------------------------------------------------------------------------------- CLI
+def report_runs(paths, *, out_dir=None, name=None, figures=True):
+    """``panto report``: read, analyse and compare ``paths``; write the figures and the Markdown summary.
 
-def add_report_parser(subparsers):
-    """Add ``report`` to the ``panto`` sub-commands; returns the sub-parser (handler: :func:`run_report`)."""
-    parser = subparsers.add_parser('report', help='statistics, reductions and figures of recorded runs (.mcap)')
-    parser.add_argument('runs', nargs='+', metavar='RUN.mcap', help='recorded runs; the first passive one is the reference')
-    parser.add_argument('--out-dir', default=None, help=f'where the PNG figures and the Markdown go (default {DEFAULT_OUT_DIR}/)')
-    parser.add_argument('--name', default=None, help='file name stem of the outputs (default report_<first run>)')
-    parser.add_argument('--json', action='store_true', help='print one JSON object on stdout')
-    parser.add_argument('--no-figures', action='store_true', help='do not write the PNG figures')
-    parser.set_defaults(handler=run_report)
-    return parser
-
-
-def run_report(args):
-    """Run ``panto report``; raises :class:`PantoInputError` (one line) on bad input, else returns 0."""
-    runs, report = build_report(args.runs)
-    out_dir = pathlib.Path(args.out_dir) if args.out_dir else DEFAULT_OUT_DIR
-    stem = args.name or ('report_' + '_vs_'.join(run.name for run in runs[:3]))
+    Returns ``(report dict, Markdown lines)``; raises :class:`PantoInputError` (one line) on bad input.
+    """
+    runs, report = build_report(paths)
+    out_dir = pathlib.Path(out_dir) if out_dir else DEFAULT_OUT_DIR
+    stem = name or ('report_' + '_vs_'.join(run.name for run in runs[:3]))
     try:
         out_dir.mkdir(parents=True, exist_ok=True)
     except OSError as error:
         raise PantoInputError(f'--out-dir {out_dir}: {error.strerror}') from None
-    report['figures'] = [] if args.no_figures else write_figures(runs, report, out_dir, stem)
+    report['figures'] = write_figures(runs, report, out_dir, stem) if figures else []
     summary = out_dir / f'{stem}.md'
     lines = format_report(report)
     summary.write_text('\n'.join(lines) + '\n', encoding='utf-8')
     report['summary'] = str(summary)
-    if args.json:
-        print(json.dumps(_clean(report), indent=2, allow_nan=False))
-    else:
-        print('\n'.join(lines))
-        print(f'\nsummary: {summary}')
-    return 0
-
-
-def main(argv=None):
-    """``python -m panto_sim.report RUN.mcap ...``: the same as ``panto report``."""
-    from panto_sim.cli import _Parser
-    parser = _Parser(prog='panto', description='panto report')
-    commands = parser.add_subparsers(dest='command', required=True, parser_class=_Parser)
-    add_report_parser(commands)
-    args = parser.parse_args(['report', *(sys.argv[1:] if argv is None else argv)])
-    try:
-        return args.handler(args)
-    except PantoInputError as error:
-        print(f'panto report: error: {error}', file=sys.stderr)
-        return EXIT_BAD_INPUT
-
-
-if __name__ == '__main__':
-    sys.exit(main())
+    return json_clean(report), lines

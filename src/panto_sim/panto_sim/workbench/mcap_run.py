@@ -1,6 +1,6 @@
 """The offline runner's MCAP writer: one run as the ROS graph would have recorded it.
 
-:class:`McapRunWriter` is an ``on_step`` callback of :func:`panto_sim.offline.simulate`. For every
+:class:`McapRunWriter` is the ``mcap_writer`` of :func:`panto_sim.workbench.run`. For every
 plant step k it writes the messages the lock-step graph publishes for that step, on the topics
 and types of :data:`panto_msgs_py.topics.TOPICS`, with log time = header stamp = k * dt_ns
 (integer nanoseconds, never summed floats):
@@ -37,8 +37,8 @@ import numpy as np
 from panto_msgs_py import topics as T
 from panto_msgs_py.convert import ns_from_seconds
 from panto_msgs_py.recording import RunRecorder, run_metadata
+from panto_sim.metrics import central_section
 
-ANALYSIS_SPANS = 2
 RUN_END_METADATA_NAME = 'panto_run_end'
 
 
@@ -53,30 +53,27 @@ def _finite_or_none(value):
     return value
 
 
-def run_parameters(plant, settings=None):
-    """The full parameter set of a run (JSON-able): line, pantograph, scenario, start, loop settings."""
+def run_parameters(plant, scenario):
+    """The full parameter set of a run (JSON-able): line, pantograph, plant scenario, start, the Scenario."""
     return _finite_or_none({
         'line': dataclasses.asdict(plant.line),
         'pantograph': plant.pantograph.to_dict(),
         'scenario': dataclasses.asdict(plant.scenario),
         'start_position_m': float(plant.start_position_m),
-        'loop': None if settings is None else dataclasses.asdict(settings),
+        'run': dataclasses.asdict(scenario),
     })
 
 
-def plant_run_metadata(plant, settings=None, mode='offline', extra=None):
-    """The ``panto_run`` record of a run of ``plant`` (closed by ``settings`` or passive)."""
-    from panto_sim.closed_loop import DEFAULT_SEED
-    from panto_sim.metrics import central_section
-    K = tuple(settings.K) if settings is not None else ()
-    gamma = settings.gamma if settings is not None else float('nan')
+def plant_run_metadata(plant, scenario, gain, mode='offline', extra=None):
+    """The ``panto_run`` record of a run of ``plant`` under ``scenario`` (``gain`` None: passive)."""
+    K = tuple(gain.K) if gain is not None else ()
+    gamma = gain.gamma if gain is not None else float('nan')
     metadata = run_metadata(
-        seed=settings.seed if settings is not None else DEFAULT_SEED, line=plant.line.name,
-        speed_kmh=plant.scenario.speed_kmh, pantograph=plant.pantograph.name, gain=K, gamma=gamma, mode=mode,
-        parameters=run_parameters(plant, settings))
-    section = central_section(plant.line_length_m, plant.line.span_m, ANALYSIS_SPANS)
+        seed=scenario.seed, line=plant.line.name, speed_kmh=plant.scenario.speed_kmh,
+        pantograph=plant.pantograph.name, gain=K, gamma=gamma, mode=mode, parameters=run_parameters(plant, scenario))
+    section = central_section(plant.line_length_m, plant.line.span_m, scenario.analysis_spans)
     metadata.update({
-        'control': 'passive' if settings is None else ('on' if settings.control else 'off'),
+        'control': 'on' if scenario.control else 'off',
         'dt_s': repr(float(plant.dt)),
         'dt_ns': str(ns_from_seconds(plant.dt)),
         'spans': str(plant.scenario.spans),
@@ -86,11 +83,11 @@ def plant_run_metadata(plant, settings=None, mode='offline', extra=None):
         'total_steps': str(plant.total_steps),
         'uplift_force_N': repr(float(plant.uplift_force_N)),
         'support_positions_m': json.dumps([float(x) for x in plant.support_positions_m]),
-        'analysis_spans': str(ANALYSIS_SPANS),
+        'analysis_spans': str(scenario.analysis_spans),
         'analysis_section_m': json.dumps([float(section[0]), float(section[1])]),
         'element_length_m': repr(float(plant.scenario.element_length_m)),
         'unevenness_m': json.dumps([plant.scenario.unevenness_amplitude_m, plant.scenario.unevenness_wavelength_m]),
-        'control_period_steps': str(settings.control_period_steps if settings is not None else 1),
+        'control_period_steps': str(scenario.control_period_steps),
     })
     if extra:
         metadata.update({key: value if isinstance(value, str) else json.dumps(value) for key, value in extra.items()})
@@ -98,7 +95,7 @@ def plant_run_metadata(plant, settings=None, mode='offline', extra=None):
 
 
 class McapRunWriter:
-    """Write a run of the offline runner to MCAP: ``simulate(plant, loop, on_step=writer.on_step)``.
+    """Write a run of the offline runner to MCAP, step by step (``on_step``), then :meth:`close`.
 
     Parameters
     ----------
@@ -106,28 +103,27 @@ class McapRunWriter:
         The ``.mcap`` file to create (its directory must exist).
     plant : panto_sim.plant.Plant
         The plant being run (names, dt, geometry and parameters come from it).
-    settings : panto_sim.closed_loop.LoopSettings or None
-        The loop settings of a closed-loop run (gain, seed, filter); None for a passive run.
+    scenario : panto_sim.workbench.Scenario
+        The scenario of the run.
+    gain : panto_controller.control_law.Gain or None
+        The gain the controller runs (written once on ``controller/gain`` and in ``panto_run``).
     metadata : dict, optional
-        Extra ``panto_run`` keys, or overrides (e.g. ``{'mode': 'offline', 'command': '...'}``).
-
-    A context manager; :meth:`close` writes the summary. ``mode`` names the run mode stored in the
-    metadata (``offline``), ``chunk_size``/``compression`` go to the recorder.
+        Extra ``panto_run`` keys, or overrides (e.g. ``{'command': '...'}``).
 
     """
 
-    def __init__(self, path, plant, settings=None, metadata=None, *, mode='offline', namespace='/',
+    def __init__(self, path, plant, scenario, gain=None, metadata=None, *, mode='offline', namespace='/',
                  chunk_size=None, compression='zstd'):
         options = {} if chunk_size is None else {'chunk_size': chunk_size}
         self.plant = plant
-        self.settings = settings
-        self.metadata = plant_run_metadata(plant, settings, mode=mode, extra=metadata)
+        self.gain = gain
+        self.metadata = plant_run_metadata(plant, scenario, gain, mode=mode, extra=metadata)
         self.recorder = RunRecorder(path, self.metadata, namespace=namespace, compression=compression, **options)
-        self.recorder.add_parameters(run_parameters(plant, settings))
+        self.recorder.add_parameters(run_parameters(plant, scenario))
         self.dt_ns = ns_from_seconds(plant.dt)
         self.joint_names = T.joint_names(plant.n_masses)
         self.support_names = T.support_names(len(plant.support_positions_m))
-        self.period = int(settings.control_period_steps) if settings is not None else 1
+        self.period = int(scenario.control_period_steps)
         self.steps_written = 0
         self._gain_written = False
 
@@ -145,8 +141,8 @@ class McapRunWriter:
         t = self.stamp_ns(outputs.step)
         if not self._gain_written:
             self._gain_written = True
-            if self.settings is not None and len(self.settings.K):
-                r.write_gain(t, self.settings.K, self.settings.gamma)
+            if self.gain is not None:
+                r.write_gain(t, self.gain.K, self.gain.gamma)
         r.write_clock(t)
         r.write_joint_state(T.PANTOGRAPH_STATE, t, self.joint_names, outputs.pantograph_displacement_m,
                             outputs.pantograph_velocity_m_per_s)
@@ -156,7 +152,7 @@ class McapRunWriter:
         r.write_joint_state(T.SUPPORT_UPLIFT, t, self.support_names, outputs.support_uplift_m)
         r.write_wrench_z(T.APPLIED_FORCE, t, outputs.applied_force_N)
         estimate = getattr(control_loop, 'last_estimate', None) if control_loop is not None else None
-        if estimate is not None and outputs.step % self.period == 0:
+        if estimate is not None:
             r.write_joint_state(T.DISPLACEMENT, t, self.joint_names, control_loop.last_measurement)
             estimate = np.asarray(estimate, dtype=float)
             r.write_joint_state(T.ESTIMATOR_STATE, t, self.joint_names, estimate[0::2], estimate[1::2])
@@ -175,18 +171,3 @@ class McapRunWriter:
 
     def __exit__(self, exc_type, exc, tb):
         self.close()
-
-
-def simulate_to_mcap(path, plant, settings=None, metadata=None, **simulate_options):
-    """Run ``plant`` (closed by ``settings``, or passive when None) and write the run to ``path``.
-
-    Returns the :class:`~panto_sim.offline.RunResult` (``result.mcap_path`` is the file).
-    """
-    from panto_sim.closed_loop import ControlLoop
-    from panto_sim.offline import simulate
-    loop = None if settings is None else ControlLoop(settings, plant.pantograph, plant.uplift_force_N, plant.dt)
-    with McapRunWriter(path, plant, settings, metadata) as writer:
-        result = simulate(plant, control_loop=loop, on_step=writer.on_step, **simulate_options)
-    result.loop = loop
-    result.mcap_path = str(path)
-    return result

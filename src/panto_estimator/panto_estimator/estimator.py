@@ -1,0 +1,64 @@
+"""The estimator stage: the fading Kalman filter of Eqs. (13)-(20) in pantograph coordinates.
+
+:class:`EstimatorSettings` is the one definition of the filter's tuning: its fields are the
+``estimator`` node's parameters (same names, defaults, units and bounds, through ``param_field``)
+and the offline loop's settings. :class:`PantographEstimator` is what both run at every control
+instant: ``step(y_k, u_{k-1}) -> x_hat_k``.
+
+The operating point is 0: the plant's pantograph coordinates are displacements from the static
+equilibrium in which the uplift F_l presses the collector on the static catenary at the start.
+The catenary enters the filter model as the spring k_bar (``catenary_stiffness_N_per_m``), an
+input of the stage: design data of the line (``config/stiffness/*.yaml``), never computed here.
+"""
+import dataclasses
+
+import numpy as np
+
+from panto_estimator.fading_kalman import (DEFAULT_ALPHA, DEFAULT_DISTURBANCE_VARIANCE_N2, DEFAULT_INITIAL_VARIANCE,
+                                           DEFAULT_MEASUREMENT_VARIANCE_M2, DEFAULT_PROCESS_VARIANCE,
+                                           FadingKalmanFilter, pantograph_filter_model)
+from panto_msgs_py.param_check import check_fields
+from panto_msgs_py.param_schema import param_field
+
+
+@dataclasses.dataclass(frozen=True)
+class EstimatorSettings:
+    """Tuning of the fading Kalman filter (Sec. IV-A); bounds are the filter model's own."""
+
+    filter_alpha: float = param_field(DEFAULT_ALPHA, 'fading factor alpha of Eq. (19); 1 = the plain Kalman filter',
+                                      '', 1.0, 2.0, read_only=True)
+    filter_process_variance: float = param_field(DEFAULT_PROCESS_VARIANCE, 'process noise variance Q per step', '',
+                                                 0.0, 1.0, read_only=True)
+    filter_measurement_variance: float = param_field(DEFAULT_MEASUREMENT_VARIANCE_M2,
+                                                     'measurement noise variance R (sigma^2 of the sensors)', 'm^2',
+                                                     0.0, 1.0, read_only=True, low_open=True)
+    filter_initial_variance: float = param_field(DEFAULT_INITIAL_VARIANCE, 'initial covariance P0', '', 0.0, 1.0,
+                                                 read_only=True)
+    filter_disturbance_variance: float = param_field(DEFAULT_DISTURBANCE_VARIANCE_N2,
+                                                     'random-walk variance per step of the contact-force deviation '
+                                                     'state; 0 = the paper\'s 2n-state filter', 'N^2', 0.0, 1e8,
+                                                     read_only=True)
+
+    def __post_init__(self):
+        check_fields(self)
+
+
+class PantographEstimator:
+    """x_hat_k from y_k and u_{k-1} at the control period, about the plant's static operating point."""
+
+    def __init__(self, settings, pantograph, *, uplift_force_N, control_dt_s, catenary_stiffness_N_per_m):
+        model = pantograph_filter_model(
+            pantograph, control_dt_s, catenary_stiffness_N_per_m, uplift_force_N=uplift_force_N,
+            operating_point=np.zeros(pantograph.mass_count), process_variance=settings.filter_process_variance,
+            measurement_variance_m2=settings.filter_measurement_variance,
+            initial_variance=settings.filter_initial_variance, alpha=settings.filter_alpha,
+            disturbance_variance_N2=settings.filter_disturbance_variance)
+        self.filter = FadingKalmanFilter(model)
+
+    def step(self, measurement, previous_force_N):
+        """x_hat_k = [x1, x1', ..., xn, xn'] from y_k and the force u_{k-1} applied over the last period."""
+        return self.filter.step(measurement, [previous_force_N])
+
+    def prepare(self, previous_force_N):
+        """Predict with u_{k-1} before y_k arrives (the node does it while the plant steps); same numbers."""
+        self.filter.predict([previous_force_N])

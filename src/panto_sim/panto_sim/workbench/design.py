@@ -1,0 +1,118 @@
+"""Design data of a line and a scenario: the plant, the catenary stiffness k_bar, the controller gain.
+
+* :func:`build_plant`: the FE plant of a :class:`Scenario` (line, pantograph, pre-sag override);
+* :func:`fit_catenary_stiffness`: Eq. (9), eight periodic Gaussians fitted to the static
+  point-load stiffness of the central span of the line's own FE model;
+* :func:`catenary_stiffness`: k_bar of a scenario, the span mean of that fit (see
+  ``panto_controller.design`` on k(1) of Eq. 11). It is design data of the line, read from
+  ``config/stiffness/<line>.yaml`` when that file was fitted on the same line (same
+  :func:`line_digest`), else fitted once per process and line;
+* :func:`scenario_gain`: the stock controller's gain for a scenario (``select_gain``, or an
+  explicit K), cached per design inputs (the synthesis is deterministic).
+"""
+import dataclasses
+import functools
+import hashlib
+import json
+
+import numpy as np
+
+from panto_controller.control_law import Gain, select_gain
+from panto_controller.stiffness_fit import fit_gaussian_stiffness, load_stiffness_yaml
+from panto_msgs_py.config import config_dir
+from panto_msgs_py.errors import PantoInputError
+from panto_msgs_py.pantograph import load_pantograph
+from panto_sim.params import PlantScenario, load_line
+from panto_sim.plant import Plant
+
+#: The stiffness fit is made on a 12-span model (the default scenario): the central span is then
+#: five spans from either anchor, where the statics no longer see the ends.
+STIFFNESS_FIT_SPANS = 12
+STIFFNESS_FIT_POINTS = 97
+
+
+def scenario_line(scenario):
+    """The line of a scenario with its pre-sag override applied."""
+    line = load_line(scenario.line)
+    if scenario.presag_per_mille is not None:
+        line = line.replace(contact_wire=dataclasses.replace(line.contact_wire,
+                                                             presag_per_mille=scenario.presag_per_mille))
+    return line
+
+
+def build_plant(scenario):
+    """The plant of ``scenario`` (panto_sim.plant.Plant)."""
+    return Plant(scenario_line(scenario), load_pantograph(scenario.pantograph), scenario.plant_scenario())
+
+
+def line_digest(line):
+    """sha256 of what decides a line's physics (every field but its name and description)."""
+    fields = dataclasses.asdict(line)
+    fields.pop('name')
+    fields.pop('description')
+    return hashlib.sha256(json.dumps(fields, sort_keys=True).encode()).hexdigest()
+
+
+def catenary_stiffness_profile(plant, points=STIFFNESS_FIT_POINTS):
+    """Static point-load stiffness along the central span of the plant's own FE line (slack handled)."""
+    span = plant.line.span_m
+    start = span * (plant.scenario.spans // 2)
+    positions = start + np.linspace(0.0, span, points)
+    return positions - start, plant.catenary.point_load_stiffness(positions)
+
+
+def fit_catenary_stiffness(plant, points=STIFFNESS_FIT_POINTS, terms=8):
+    """The 8-Gaussian fit of Eq. (9) to the plant's stiffness profile (panto_controller.stiffness_fit)."""
+    positions, stiffness = catenary_stiffness_profile(plant, points)
+    return fit_gaussian_stiffness(positions, stiffness, plant.line.span_m, terms=terms)
+
+
+def stiffness_fit_plant(line, spans=STIFFNESS_FIT_SPANS):
+    """The plant the stiffness fit of ``line`` is made on (neither speed nor pantograph enter the statics)."""
+    return Plant(line, load_pantograph('dsa380'), PlantScenario(speed_kmh=100.0, spans=spans))
+
+
+def stored_stiffness(line):
+    """The stored fit of ``line`` (config/stiffness/<name>.yaml) when it was made on this very line, else None."""
+    path = config_dir() / 'stiffness' / f'{line.name}.yaml'
+    if not path.is_file():
+        return None
+    stored = load_stiffness_yaml(path)
+    return stored.fit if stored.meta.get('line_digest') == line_digest(line) else None
+
+
+@functools.lru_cache(maxsize=32)
+def _stiffness_of(line):
+    fit = stored_stiffness(line)
+    if fit is None:
+        fit = fit_catenary_stiffness(stiffness_fit_plant(line))
+    return float(fit.mean_stiffness)
+
+
+def catenary_stiffness(scenario):
+    """k_bar of ``scenario`` in N/m: its explicit value, else the span mean of the line's Eq. (9) fit."""
+    if scenario.catenary_stiffness_N_per_m is not None:
+        return float(scenario.catenary_stiffness_N_per_m)
+    return _stiffness_of(scenario_line(scenario))
+
+
+@functools.lru_cache(maxsize=64)
+def _synthesised(pantograph, k_bar, settings):
+    return select_gain(settings, pantograph, catenary_stiffness_N_per_m=k_bar)
+
+
+def scenario_gain(scenario, k_bar):
+    """The gain the stock controller runs in ``scenario`` (None when control is off)."""
+    if not scenario.control:
+        return None
+    pantograph = load_pantograph(scenario.model_pantograph or scenario.pantograph)
+    if scenario.gain_K is not None:
+        if len(scenario.gain_K) != 2 * pantograph.mass_count:
+            raise PantoInputError(f'gain_K has {len(scenario.gain_K)} gains; pantograph {pantograph.name} needs '
+                                  f'{2 * pantograph.mass_count}')
+        return Gain(K=scenario.gain_K, gamma=float('nan'), u_max_N=scenario.controller_settings.u_max,
+                    source='gain_K')
+    if scenario.gain_file:
+        return select_gain(scenario.controller_settings, pantograph, catenary_stiffness_N_per_m=k_bar,
+                           gain_file=scenario.gain_file)
+    return _synthesised(pantograph, k_bar, scenario.controller_settings)

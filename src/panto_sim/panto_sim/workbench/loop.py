@@ -1,0 +1,165 @@
+"""The closed loop composed directly, without ROS, and ``run(scenario)``.
+
+Each stage here is what one ROS node wraps (``sensor_node``, ``estimator_node``,
+``controller_node``), with the same inputs in the same order, so a lock-step run of the graph and
+:func:`run` of the same scenario give the same trace bit for bit (the golden property,
+tests/test_graph_inprocess.py).
+
+At control step k (plant step k * m, m = ``control_period_steps``):
+    y_k     = x_k + v_k                          (SensorStage, seeded)
+    x_hat_k = filter(y_k, u_{k-1})               (PantographEstimator, Eqs. 13-20)
+    u_k     = ControlLaw(x_hat_k)                (state feedback, washouts, saturation, Eq. 25)
+and u_k is held on the last mass over the next m plant steps. With ``control`` off the sensors and
+the estimator still run (so the estimator's accuracy can be judged) but u = 0: the passive pantograph.
+"""
+import dataclasses
+import pathlib
+import typing
+
+from panto_controller.actuation import derive_thresholds
+from panto_controller.control_law import ControlLaw
+from panto_estimator.estimator import PantographEstimator
+from panto_msgs_py.errors import PantoInputError
+from panto_msgs_py.pantograph import load_pantograph
+from panto_sim.actuator import ActuatorModel
+from panto_sim.metrics import run_figures
+from panto_sim.offline import RunResult, simulate, stop_step
+from panto_sim.sensors import SensorStage
+from panto_sim.workbench.design import build_plant, catenary_stiffness, scenario_gain
+from panto_sim.workbench.scenario import parse_actuator
+
+
+class ClosedLoop:
+    """Sensors -> estimator -> control law, called once per plant step by :func:`panto_sim.offline.simulate`.
+
+    ``last_estimate`` / ``last_measurement`` hold x_hat_k and y_k at a control step and are None
+    between control steps (the runner records them where they were made).
+    """
+
+    def __init__(self, *, sensors, estimator, law, control_period_steps):
+        self.sensors = sensors
+        self.estimator = estimator
+        self.law = law
+        self.period = int(control_period_steps)
+        self.law_state = law.initial_state() if law is not None else None
+        self.held_force_N = 0.0
+        self.last_estimate = None
+        self.last_measurement = None
+
+    def command(self, outputs):
+        if outputs.step % self.period:
+            self.last_estimate = self.last_measurement = None
+            return self.held_force_N
+        measurement = self.sensors.measure(outputs.pantograph_displacement_m)
+        estimate = self.estimator.step(measurement, self.held_force_N)
+        if self.law is None:
+            force = 0.0
+        else:
+            force, self.law_state = self.law.command(self.law_state, estimate)
+        self.last_measurement = measurement
+        self.last_estimate = estimate
+        self.held_force_N = float(force)
+        return self.held_force_N
+
+
+@dataclasses.dataclass(frozen=True)
+class Result:
+    """One run of a :class:`Scenario`: its figures of merit and time series."""
+
+    scenario: typing.Any
+    statistics: dict             # exactly what ``panto simulate --json`` prints for this scenario (less file names)
+    series: RunResult            # the time histories
+    gain: typing.Any             # panto_controller.control_law.Gain, or None (passive)
+    thresholds_N: typing.Optional[tuple]
+    catenary_stiffness_N_per_m: float
+    plant: typing.Any
+
+
+def build_loop(scenario, plant, k_bar, gain, thresholds):
+    """The :class:`ClosedLoop` of ``scenario`` on ``plant`` (the model pantograph may differ from the plant's)."""
+    model = load_pantograph(scenario.model_pantograph) if scenario.model_pantograph else plant.pantograph
+    control_dt = scenario.control_dt_s
+    law = None
+    if gain is not None:
+        law = ControlLaw(gain, scenario.controller_settings, control_dt, thresholds=thresholds)
+    return ClosedLoop(
+        sensors=SensorStage(scenario.sensor_settings, model.mass_count, scenario.seed),
+        estimator=PantographEstimator(scenario.estimator_settings, model, uplift_force_N=plant.uplift_force_N,
+                                      control_dt_s=control_dt, catenary_stiffness_N_per_m=k_bar),
+        law=law, control_period_steps=scenario.control_period_steps)
+
+
+def build_actuator(scenario, plant):
+    kind, delay_steps, time_constant = parse_actuator(scenario.actuator)
+    return ActuatorModel(kind, plant.dt, delay_steps, time_constant) if kind != 'none' else None
+
+
+def derive_run_thresholds(scenario, plant, k_bar, gain):
+    """(u_s, u_h, u_l) of Eq. (25) from the unprocessed force of the same controlled run without thresholds."""
+    unprocessed = scenario.replace(threshold=False, thresholds_N=None)
+    series = simulate(plant, control_loop=build_loop(unprocessed, plant, k_bar, gain, None),
+                      actuator=build_actuator(unprocessed, plant),
+                      steps=stop_step(plant, scenario.distance_m, scenario.duration_s),
+                      analysis_spans=scenario.analysis_spans)
+    return derive_thresholds(series.commanded_force_N[1:])
+
+
+def statistics_of(scenario, series, gain, k_bar, plant):
+    """The ``panto simulate --json`` dict of a run (every figure of merit from panto_sim.metrics)."""
+    stats = run_figures(series, scenario.analysis_spans)
+    stats.update({
+        'uplift_force_N': series.uplift_force_N, 'steps': series.steps, 'dofs': series.dofs,
+        'wall_s': series.wall_s, 'real_time_factor': series.real_time_factor,
+        'line': plant.line.name, 'pantograph': plant.pantograph.name, 'speed_kmh': scenario.speed_kmh,
+        'spans': scenario.spans, 'dt_s': scenario.dt_s, 'element_length_m': scenario.element_length_m,
+        'analysis_spans': scenario.analysis_spans, 'analysis_section_m': list(series.section_m),
+        'control': scenario.control, 'threshold': scenario.threshold, 'seed': scenario.seed,
+        'control_period_steps': scenario.control_period_steps, 'actuator': scenario.actuator,
+        'catenary_stiffness_N_per_m': k_bar,
+    })
+    if gain is not None:
+        stats.update({'gain_K': list(gain.K), 'gain_gamma': gain.gamma, 'u_max_N': gain.u_max_N})
+    return stats
+
+
+def run(scenario, *, progress=False, on_step=None, plant=None, mcap_writer=None):
+    """Run ``scenario`` and return its :class:`Result`.
+
+    ``on_step(outputs, commanded, loop)``: called after every plant step (e.g. an MCAP writer's).
+    ``plant``: a plant already built for this scenario (saves the FE assembly when re-running).
+    ``mcap_writer``: a callable ``(plant, scenario, gain, k_bar, thresholds) -> writer`` whose
+    ``on_step`` is called every step and which is closed at the end, also on failure.
+    """
+    plant = build_plant(scenario) if plant is None else plant
+    k_bar = catenary_stiffness(scenario)
+    gain = scenario_gain(scenario, k_bar)
+    thresholds = None
+    if scenario.threshold:
+        thresholds = scenario.thresholds_N or derive_run_thresholds(scenario, plant, k_bar, gain)
+    loop = build_loop(scenario, plant, k_bar, gain, thresholds)
+    writer = mcap_writer(plant, scenario, gain, k_bar, thresholds) if mcap_writer is not None else None
+    callbacks = [c for c in (on_step, writer.on_step if writer is not None else None) if c is not None]
+
+    def each_step(outputs, commanded, control_loop):
+        for callback in callbacks:
+            callback(outputs, commanded, control_loop)
+    try:
+        series = simulate(plant, control_loop=loop, actuator=build_actuator(scenario, plant),
+                          steps=stop_step(plant, scenario.distance_m, scenario.duration_s),
+                          analysis_spans=scenario.analysis_spans, progress=progress,
+                          on_step=each_step if callbacks else None)
+    finally:
+        if writer is not None:
+            writer.close()
+    return Result(scenario=scenario, statistics=statistics_of(scenario, series, gain, k_bar, plant), series=series,
+                  gain=gain, thresholds_N=thresholds, catenary_stiffness_N_per_m=k_bar, plant=plant)
+
+
+def save_npz(result, path):
+    """The time series of ``result`` as a compressed NumPy archive."""
+    path = pathlib.Path(path)
+    if path.suffix != '.npz':
+        raise PantoInputError(f'--out {path}: an archive of arrays must end in .npz')
+    result.series.save_npz(path)
+    return path
+

@@ -1,0 +1,182 @@
+"""One typed scenario: everything that decides a run, validated on construction.
+
+    from panto_sim.workbench import Scenario, run
+    result = run(Scenario(speed_kmh=320.0, spans=12, control=True))
+    result.statistics['std_N']
+
+``Scenario`` is what ``panto simulate`` builds from its flags, what ``panto experiment`` and the
+campaigns vary, and what :func:`Scenario.from_node_parameters` builds from the ROS parameters of
+the node graph (the one mapping between the two; the golden test calls it). Field names are the
+Python API and the campaign keys; bounds are checked here or by the settings classes they hold,
+each bound in one place, and a bad value is one :class:`PantoInputError` line.
+"""
+import dataclasses
+import typing
+
+from panto_controller.control_law import ControllerSettings
+from panto_estimator.estimator import EstimatorSettings
+from panto_msgs_py.errors import PantoInputError, require_range
+from panto_msgs_py.param_schema import from_mapping, parameter_specs
+from panto_sim.actuator import ACTUATOR_KINDS
+from panto_sim.metrics import DEFAULT_ANALYSIS_SPANS
+from panto_sim.params import PlantScenario
+from panto_sim.sensors import SensorSettings
+
+DEFAULT_LINE = 'beijing_tianjin'
+DEFAULT_PANTOGRAPH = 'dsa380'
+
+
+def parse_actuator(text):
+    """``none`` | ``delay:STEPS`` | ``lag:SECONDS`` -> (kind, delay_steps, time_constant_s), or a one-line error."""
+    kind, _, value = str(text).partition(':')
+    try:
+        if kind == 'none' and not value:
+            return 'none', 0, 0.01
+        if kind == 'delay' and value.isdigit():
+            return 'delay', require_range('actuator delay', int(value), 0, 100000, unit='steps'), 0.01
+        if kind == 'lag' and value:
+            return 'lag', 0, require_range('actuator lag', float(value), 0.0, 10.0, low_open=True, unit='s')
+    except ValueError:
+        pass
+    raise PantoInputError(f'actuator={text!r} must be none, delay:STEPS or lag:SECONDS (e.g. lag:0.01); '
+                          f'kinds: {", ".join(ACTUATOR_KINDS)}')
+
+
+def _whole(name, value, low, high):
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not float(value).is_integer():
+        raise PantoInputError(f'{name}={value!r} must be a whole number in [{low}, {high}]')
+    return int(require_range(name, int(value), low, high))
+
+
+def _settings(cls, parameters):
+    """``cls`` from the node parameters it declares (the others belong to other stages)."""
+    names = {spec.name for spec in parameter_specs(cls)}
+    return from_mapping(cls, {key: value for key, value in parameters.items() if key in names})
+
+
+def _flag(name, value):
+    if not isinstance(value, bool):
+        raise PantoInputError(f'{name}={value!r} must be true or false')
+    return value
+
+
+@dataclasses.dataclass(frozen=True)
+class Scenario:
+    """A run of the plant, passive or closed by the sensors -> estimator -> controller loop."""
+
+    line: str = DEFAULT_LINE                          # name in config/lines or a path to a line YAML
+    pantograph: str = DEFAULT_PANTOGRAPH              # name in config/pantographs or a path
+    speed_kmh: float = 280.0
+    spans: int = 12
+    dt_s: float = 1e-3
+    element_length_m: float = 0.5
+    unevenness: typing.Optional[tuple] = None         # (amplitude A m, wavelength m) of Eq. (26)
+    presag_per_mille: typing.Optional[float] = None   # overrides the line file's contact-wire pre-sag
+    seed: int = 0                                     # sensor noise: first child of SeedSequence(seed)
+    control: bool = False
+    threshold: bool = False                           # Eq. (25); needs control
+    thresholds_N: typing.Optional[tuple] = None       # (u_s, u_h, u_l); None = derived from an unprocessed run
+    control_period_steps: int = 1                     # plant steps per control period (multi-rate)
+    actuator: str = 'none'                            # none | delay:STEPS | lag:SECONDS (plant side)
+    analysis_spans: int = DEFAULT_ANALYSIS_SPANS      # spans of the EN 50318 section, centred on the line
+    distance_m: float = 0.0                           # stop after this distance travelled; 0 = the whole line
+    duration_s: float = 0.0                           # stop after this simulated time; 0 = no limit
+    gain_file: str = ''                               # a gain YAML instead of the synthesis
+    gain_K: typing.Optional[tuple] = None             # an explicit gain (e.g. the paper's printed K)
+    catenary_stiffness_N_per_m: typing.Optional[float] = None   # k_bar; None = config/stiffness/<line>.yaml
+    model_pantograph: typing.Optional[str] = None     # what the estimator and the design believe in
+    sensor_settings: SensorSettings = SensorSettings()
+    estimator_settings: EstimatorSettings = EstimatorSettings()
+    controller_settings: ControllerSettings = ControllerSettings()
+
+    def __post_init__(self):
+        for name in ('line', 'pantograph'):
+            if not isinstance(getattr(self, name), str) or not getattr(self, name):
+                raise PantoInputError(f'{name}={getattr(self, name)!r} must be a name in config/ or a YAML path')
+        unevenness = self.unevenness
+        if unevenness is not None:
+            if not isinstance(unevenness, (tuple, list)) or len(unevenness) != 2:
+                raise PantoInputError(f'unevenness={unevenness!r} must be (amplitude_m, wavelength_m)')
+            unevenness = (require_range('unevenness amplitude', unevenness[0], 0.0, 0.5, unit='m'),
+                          require_range('unevenness wavelength', unevenness[1], 0.0, 10000.0, unit='m'))
+            object.__setattr__(self, 'unevenness', unevenness)
+        # the plant's own bounds (speed, spans, dt, element length, unevenness), checked once, there
+        self.plant_scenario()
+        object.__setattr__(self, 'speed_kmh', float(self.speed_kmh))
+        object.__setattr__(self, 'spans', int(self.spans))
+        if self.presag_per_mille is not None:
+            object.__setattr__(self, 'presag_per_mille',
+                               require_range('presag_per_mille', self.presag_per_mille, 0.0, 20.0))
+        object.__setattr__(self, 'seed', _whole('seed', self.seed, 0, 2 ** 63 - 1))
+        _flag('control', self.control)
+        _flag('threshold', self.threshold)
+        if self.threshold and not self.control:
+            raise PantoInputError('threshold=on needs control=on (Eq. 25 processes the controller force)')
+        if self.thresholds_N is not None:
+            if len(self.thresholds_N) != 3:
+                raise PantoInputError(f'thresholds_N={self.thresholds_N!r} must be (u_s, u_h, u_l) in N')
+            object.__setattr__(self, 'thresholds_N', tuple(
+                require_range(f'thresholds_N[{i}]', v, -1e5, 1e5, unit='N') for i, v in enumerate(self.thresholds_N)))
+        object.__setattr__(self, 'control_period_steps', _whole('control_period_steps', self.control_period_steps,
+                                                                1, 1000))
+        parse_actuator(self.actuator)
+        object.__setattr__(self, 'analysis_spans', _whole('analysis_spans', self.analysis_spans, 1, self.spans - 2))
+        require_range('distance_m', self.distance_m, 0.0, 1e6, unit='m')
+        require_range('duration_s', self.duration_s, 0.0, 1e6, unit='s')
+        if self.gain_file and self.gain_K is not None:
+            raise PantoInputError('give gain_file or gain_K, not both')
+        if self.gain_K is not None:
+            object.__setattr__(self, 'gain_K', tuple(require_range(f'gain_K[{i}]', v) for i, v in enumerate(self.gain_K)))
+        if self.catenary_stiffness_N_per_m is not None:
+            object.__setattr__(self, 'catenary_stiffness_N_per_m', require_range(
+                'catenary_stiffness', self.catenary_stiffness_N_per_m, 0.0, 1e6, low_open=True, unit='N/m'))
+        for name, cls in (('sensor_settings', SensorSettings), ('estimator_settings', EstimatorSettings),
+                          ('controller_settings', ControllerSettings)):
+            if not isinstance(getattr(self, name), cls):
+                raise PantoInputError(f'{name} must be a {cls.__name__}')
+
+    def plant_scenario(self):
+        """The plant's part of the scenario (panto_sim.params.PlantScenario)."""
+        amplitude, wavelength = self.unevenness if self.unevenness else (0.0, 0.0)
+        return PlantScenario(speed_kmh=self.speed_kmh, spans=self.spans, dt_s=self.dt_s,
+                             element_length_m=self.element_length_m, unevenness_amplitude_m=amplitude,
+                             unevenness_wavelength_m=wavelength)
+
+    @property
+    def control_dt_s(self):
+        return self.dt_s * self.control_period_steps
+
+    def replace(self, **changes):
+        return dataclasses.replace(self, **changes)
+
+    @classmethod
+    def from_node_parameters(cls, parameters):
+        """The scenario a node graph runs, from its ROS parameters (``{name: value}``, the /** and node blocks merged).
+
+        Names are the nodes' (``speed``, ``dt``, ``sensor_noise_std``, ``filter_alpha``, ``u_max``,
+        ``threshold_u_s``, ``actuator_model``, ...); absent ones take the nodes' defaults, which are
+        the settings classes' defaults.
+        """
+        p = dict(parameters)
+        if p.get('gain_file') and p.get('control') is False:
+            p.pop('gain_file')
+        amplitude, wavelength = p.get('unevenness_amplitude', 0.0), p.get('unevenness_wavelength', 0.0)
+        kind = p.get('actuator_model', 'none')
+        actuator = {'none': 'none', 'delay': f'delay:{p.get("actuator_delay_steps", 0)}',
+                    'lag': f'lag:{p.get("actuator_time_constant", 0.01)!r}'}.get(kind, kind)
+        threshold = bool(p.get('threshold', False))
+        stiffness = p.get('catenary_stiffness')
+        return cls(
+            line=p.get('line', DEFAULT_LINE), pantograph=p.get('pantograph', DEFAULT_PANTOGRAPH),
+            speed_kmh=p.get('speed', 280.0), spans=p.get('spans', 12), dt_s=p.get('dt', 1e-3),
+            element_length_m=p.get('element_length', 0.5),
+            unevenness=(amplitude, wavelength) if amplitude > 0.0 else None,
+            seed=p.get('seed', 0), control=bool(p.get('control', True)), threshold=threshold,
+            thresholds_N=(p.get('threshold_u_s', 0.0), p.get('threshold_u_h', 20.0), p.get('threshold_u_l', -20.0))
+            if threshold else None,
+            control_period_steps=p.get('control_period_steps', 1), actuator=actuator,
+            analysis_spans=p.get('analysis_spans', DEFAULT_ANALYSIS_SPANS), gain_file=p.get('gain_file', ''),
+            distance_m=p.get('distance_m', 0.0), duration_s=p.get('duration_s', 0.0),
+            catenary_stiffness_N_per_m=stiffness if stiffness else None,
+            sensor_settings=_settings(SensorSettings, p), estimator_settings=_settings(EstimatorSettings, p),
+            controller_settings=_settings(ControllerSettings, p))
