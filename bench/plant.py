@@ -51,8 +51,8 @@ def main():
             runs.append((time.perf_counter() - start) / steps)
         per_step = min(runs)
         rhs = np.random.default_rng(0).standard_normal(plant.catenary.dof_count)
-        solve = time_per_call(lambda: plant._solve(rhs))
-        product = time_per_call(lambda: plant._rhs_operator @ state.y)
+        solve = time_per_call(lambda: plant.catenary_newmark.factor.solve(rhs))
+        product = time_per_call(lambda: plant.catenary_newmark.rhs_operator @ state.y)
         rows.append({'speed_kmh': speed, 'dofs': plant.catenary.dof_count + plant.n_masses, 'steps': steps,
                      'build_s': build, 'ms_per_step': 1e3 * per_step, 'real_time_factor': plant.dt / per_step,
                      'banded_solve_ms': 1e3 * solve, 'rhs_product_ms': 1e3 * product,

@@ -171,10 +171,6 @@ class Catenary:
     def dof_count(self):
         return len(self.free_dofs)
 
-    def rayleigh_damping(self):
-        alpha, beta = self.line.rayleigh_coefficients()
-        return alpha, beta
-
     def contact_element(self, x):
         """Element index and local coordinate xi of the CW point at along-track position x."""
         node_x = self.mesh.node_x

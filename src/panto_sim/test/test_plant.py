@@ -1,14 +1,12 @@
 """The coupled plant against analytic solutions, conservation laws and its own refinements."""
-import dataclasses
-
 import numpy as np
 import pytest
 
 from panto_msgs_py.errors import PantoInputError
-from panto_sim.catenary import hermite_shape
+from panto_sim.contact import ContactSolver
 from panto_sim.offline import simulate
 from panto_sim.params import PlantScenario, WireParameters
-from panto_sim.plant import Plant, PlantState
+from panto_sim.plant import Plant
 
 
 def _undamped(line):
@@ -37,7 +35,7 @@ def test_wave_travels_along_the_contact_wire_at_sqrt_T_over_rho(beijing_tianjin,
     slope = -2.0 * (node_x - centre) / width ** 2 * bump
     y[cw_w[cw_w >= 0]] = bump[cw_w >= 0]
     y[cw_theta] = slope
-    state = dataclasses.replace(start, y=y)
+    state = start._replace(y=y)
     steps = 1000
     for _ in range(steps):
         state, _ = plant.step(state, 0.0)
@@ -53,16 +51,18 @@ def test_wave_travels_along_the_contact_wire_at_sqrt_T_over_rho(beijing_tianjin,
 
 def _run_energy(plant, steps, kick):
     state = plant.initial_state()
-    state = dataclasses.replace(state, qd=state.qd + kick)
+    state = state._replace(qd=state.qd + kick)
     outputs = plant.initial_outputs(state)
     catenary = plant.catenary
     cw, mw = catenary.dropper_cw, catenary.dropper_mw
     kd, tension0 = plant.kd, plant.dropper_tension0
+    M, K = catenary.M, catenary.K
+    Mp, Kp = plant.pantograph.mass_matrix(), plant.pantograph.stiffness_matrix()
 
     def energy(state, outputs):
         u, v, q, qd = state.u, state.v, state.q, state.qd
-        kinetic = 0.5 * v @ (plant.M @ v) + 0.5 * qd @ plant.Mp @ qd
-        strain = 0.5 * u @ (plant.K @ u) + 0.5 * q @ plant.Kp @ q
+        kinetic = 0.5 * v @ (M @ v) + 0.5 * qd @ Mp @ qd
+        strain = 0.5 * u @ (K @ u) + 0.5 * q @ Kp @ q
         # A slack dropper stores only what the linear spring stores up to the slack point.
         stretch = u[mw] - u[cw]
         slack_point = -tension0 / kd
@@ -123,7 +123,9 @@ def test_windowed_influence_columns_equal_full_solves(beijing_tianjin, dsa380):
     scenario = PlantScenario(speed_kmh=360.0, spans=4)
     windowed = Plant(beijing_tianjin, dsa380, scenario)
     full = Plant(beijing_tianjin, dsa380, scenario)
-    full._window = full.catenary.dof_count              # every "window" is the whole line
+    # Every "window" is the whole line; a fresh solver, as the plant cached its first elements when built.
+    full.catenary_newmark.factor.window = full.catenary.dof_count
+    full.contact = ContactSolver(full.catenary, full.catenary_newmark.factor, full.kc, full.kd)
     a = simulate(windowed, steps=1500)
     b = simulate(full, steps=1500)
     np.testing.assert_allclose(a.contact_force_N, b.contact_force_N, rtol=0, atol=1e-9)
