@@ -32,7 +32,6 @@ A numerical blow-up (PlantDivergedError) ends the run with one error line and ex
 """
 import dataclasses
 import json
-import math
 import sys
 import time
 
@@ -44,6 +43,7 @@ from panto_msgs_py.node_support import (say, EXIT_FAILURE, RECORDER_NODE, Diagno
                                         StampClock, check_dt_ns, declare_node_parameters, default_use_sim_time,
                                         deserialize, run_node, steady_clock)
 from panto_msgs_py.param_schema import param_field
+from panto_sim.lockstep import LockstepScheduler, LockstepSettings, last_step
 from panto_sim.plant import PlantDivergedError
 
 GRAPH = ((topics.PANTOGRAPH_STATE, 'sub', 1), (topics.DISPLACEMENT, 'sub', 1), (topics.ESTIMATOR_STATE, 'sub', 1),
@@ -51,7 +51,6 @@ GRAPH = ((topics.PANTOGRAPH_STATE, 'sub', 1), (topics.DISPLACEMENT, 'sub', 1), (
 PLANT_TOPICS = (topics.CLOCK, topics.PANTOGRAPH_STATE, topics.CONTACT_FORCE, topics.COLLECTOR_ACCELERATION,
                 topics.CONTACT_POINT, topics.SUPPORT_UPLIFT, topics.APPLIED_FORCE)
 RECORDED_LOOP = PLANT_TOPICS + (topics.DISPLACEMENT, topics.ESTIMATOR_STATE, topics.ACTUATOR_FORCE)
-FALLBACK_FORCE_N = 0.0
 
 
 @dataclasses.dataclass(frozen=True)
@@ -103,22 +102,13 @@ class PlantNode(Node):
         from panto_sim.closed_loop import ActuatorStage
         self.plant = plant = p.build_plant()
         self.actuator = ActuatorStage(p.actuator_model, plant.dt, p.actuator_delay_steps, p.actuator_time_constant)
-        self.m = p.control_period_steps
-        last = plant.total_steps
-        if p.distance_m > 0.0:
-            last = min(last, int(math.floor(p.distance_m / (plant.speed * plant.dt) + 1e-9)))
-        if p.duration_s > 0.0:
-            last = min(last, int(math.floor(p.duration_s / plant.dt + 1e-9)))
-        if last < 1:
-            from panto_msgs_py.errors import PantoInputError
-            raise PantoInputError(f'distance_m={p.distance_m!r} m / duration_s={p.duration_s!r} s is less than one step')
-        self.last_step = last
+        m = p.control_period_steps
+        self.last_step = last = last_step(plant.total_steps, plant.speed, plant.dt, p.distance_m, p.duration_s)
         self.names = topics.joint_names(plant.n_masses)
         self.support_names = topics.support_names(len(plant.support_positions_m))
         self.position = np.zeros(last + 1)
         self.contact_force = np.zeros(last + 1)
         self.uplift_max = np.full(len(plant.support_positions_m), -np.inf)
-        self.fallback_steps = []
 
         self.diag = Diagnostics(self, ('actuator_timeouts', 'late_commands', 'unexpected_commands',
                                        'nonfinite_commands', 'malformed_commands'))
@@ -152,21 +142,20 @@ class PlantNode(Node):
 
         self.state = plant.initial_state()
         self.outputs = plant.initial_outputs(self.state)
-        self.command_N = 0.0
-        self.awaiting = None                 # control step whose force is awaited (lockstep)
-        self.wait_started = 0.0
-        self.latest_force = (None, 0.0)      # (t_ns, force) of the newest force received (paced)
-        self.done = False
         self.exit_code = 0
-        self.error = None
-        self.started_wall = None
-        self.finished_wall = None
-        self.phase = 'graph' if (p.mode == 'lockstep' and p.wait_for_graph) or p.wait_for_recorder else 'settle'
-        self.phase_started = time.monotonic()
-        period = 0.01 if p.mode == 'lockstep' else max(0.001, min(0.01, p.dt * self.m / p.real_time_factor))
-        self._timer = self.create_timer(period, self._tick, clock=steady_clock())
+        self.scheduler = LockstepScheduler(
+            LockstepSettings(mode=p.mode, control_period_steps=m, last_step=last, dt_s=plant.dt, dt_ns=self.dt_ns,
+                             actuator_timeout_s=p.actuator_timeout_s, stop_on_timeout=p.stop_on_timeout,
+                             real_time_factor=p.real_time_factor, wait_for_graph=p.wait_for_graph,
+                             wait_for_recorder=p.wait_for_recorder, graph_timeout_s=p.graph_timeout_s,
+                             startup_settle_s=p.startup_settle_s),
+            clock=time.monotonic, step_plant=self._step_plant, publish_initial=lambda: self._publish(self.outputs),
+            count=self.diag.count, report_error=self._report_error, graph_missing=self.graph_missing,
+            graph_complete=self._graph_complete)
+        period = 0.01 if p.mode == 'lockstep' else max(0.001, min(0.01, p.dt * m / p.real_time_factor))
+        self._timer = self.create_timer(period, self.scheduler.tick, clock=steady_clock())
         self.get_logger().info(
-            f'{p.line}, {p.pantograph}, {p.speed:g} km/h, {p.spans} spans, dt {p.dt:g} s, control every {self.m} '
+            f'{p.line}, {p.pantograph}, {p.speed:g} km/h, {p.spans} spans, dt {p.dt:g} s, control every {m} '
             f'step(s), mode {p.mode}; {last} steps ({last * plant.speed * plant.dt:.1f} m)')
 
     # ------------------------------------------------------------------------------ scheduling
@@ -203,54 +192,10 @@ class PlantNode(Node):
                         except ValueError:
                             pass
 
-    def _tick(self):
-        if self.done:
-            return
-        now = time.monotonic()
-        if self.phase == 'graph':
-            missing = self.graph_missing()
-            if missing is None:
-                self.phase, self.phase_started = 'settle', now
-                if self._recorder_status_sub is not None:     # not needed any more: no per-second callbacks
-                    self.destroy_subscription(self._recorder_status_sub)
-                    self._recorder_status_sub = None
-            elif now - self.phase_started > self.params.graph_timeout_s:
-                self._fail(f'the graph is incomplete after graph_timeout_s={self.params.graph_timeout_s:g} s: '
-                           f'no {missing}')
-            return
-        if self.phase == 'settle':
-            if now - self.phase_started >= self.params.startup_settle_s:
-                self.phase = 'run'
-                self.started_wall = now
-                self._publish(self.outputs)
-                self._after_publish()
-            return
-        if self.params.mode == 'paced':
-            self._paced(now)
-        elif self.awaiting is not None and now - self.wait_started > self.params.actuator_timeout_s:
-            t_s = self.awaiting * self.plant.dt
-            if self.params.stop_on_timeout:
-                self.diag.count('actuator_timeouts')
-                self._fail(f'no actuator force for step {self.awaiting} (t = {t_s:.6f} s) within '
-                           f'actuator_timeout_s={self.params.actuator_timeout_s:g} s: stopping (stop_on_timeout)')
-                return
-            self.fallback_steps.append(self.awaiting)
-            self.diag.count('actuator_timeouts', f'no actuator force for step {self.awaiting} (t = {t_s:.6f} s) '
-                                                 f'within {self.params.actuator_timeout_s:g} s: applying the fallback '
-                                                 f'{FALLBACK_FORCE_N:g} N', log_every=1)
-            self._advance(FALLBACK_FORCE_N)
-
-    def _after_publish(self):
-        """Lock-step: wait at a control instant (and after the last step, for its answer)."""
-        k = self.outputs.step
-        if self.params.mode != 'lockstep':
-            return
-        if k % self.m == 0:
-            self.awaiting, self.wait_started = k, time.monotonic()
-        elif k >= self.last_step:
-            self._finish_run()
-        else:                   # cannot happen: _advance always stops at a control instant or the end
-            self._advance(self.command_N)
+    def _graph_complete(self):
+        if self._recorder_status_sub is not None:     # not needed any more: no per-second callbacks
+            self.destroy_subscription(self._recorder_status_sub)
+            self._recorder_status_sub = None
 
     def _on_force(self, data):
         decoded = self._force_codec.decode(data)
@@ -262,69 +207,16 @@ class PlantNode(Node):
             except Exception as error:        # noqa: BLE001 (a malformed message must never crash the node)
                 self.diag.count('malformed_commands', f'{topics.ACTUATOR_FORCE}: {error}')
                 return
-        if self.params.mode == 'paced':
-            if not math.isfinite(force):
-                self.diag.count('nonfinite_commands', f'{topics.ACTUATOR_FORCE}: force {force!r} at t = {t_ns} ns '
-                                                      'refused')
-                return
-            if self.latest_force[0] is None or t_ns > self.latest_force[0]:
-                self.latest_force = (t_ns, force)
-            return
-        if self.awaiting is None or self.done:
-            self.diag.count('late_commands', f'force stamped {t_ns} ns arrived while no step was waiting')
-            return
-        expected = self.awaiting * self.dt_ns
-        if t_ns < expected:
-            self.diag.count('late_commands', f'force stamped {t_ns} ns arrived after step {self.awaiting} '
-                                             f'(t = {expected} ns) was already waiting: dropped')
-            return
-        if t_ns > expected:
-            self.diag.count('unexpected_commands', f'force stamped {t_ns} ns while waiting for {expected} ns: dropped')
-            return
-        if not math.isfinite(force):
-            self.diag.count('nonfinite_commands', f'force {force!r} N for step {self.awaiting} refused: applying '
-                                                  f'the fallback {FALLBACK_FORCE_N:g} N', log_every=1)
-            self.fallback_steps.append(self.awaiting)
-            force = FALLBACK_FORCE_N
-        self._advance(force)
+        self.scheduler.on_force(t_ns, force)
 
-    def _advance(self, force):
-        """Lock-step: the force for the awaited control step is known; run the next m steps."""
-        self.awaiting = None
-        if self.outputs.step >= self.last_step:
-            self._finish_run()
-            return
-        self.command_N = float(force)
-        for _ in range(self.m):
-            if not self._step_once():
-                return
-            if self.outputs.step >= self.last_step:
-                break
-        self._after_publish()
-
-    def _paced(self, now):
-        due = int((now - self.started_wall) * self.params.real_time_factor / self.plant.dt)
-        while not self.done and self.outputs.step < min(due, self.last_step):
-            k = self.outputs.step
-            if k % self.m == 0:
-                t_ns, force = self.latest_force
-                if t_ns is None or t_ns < k * self.dt_ns:
-                    self.diag.count('late_commands', f'paced: no force for step {k} when it was due; using the '
-                                                     'latest one', log_every=1000)
-                if t_ns is not None:
-                    self.command_N = force
-            if not self._step_once():
-                return
-        if self.outputs.step >= self.last_step:
-            self._finish_run()
-
-    def _step_once(self):
-        applied = self.actuator.apply(self.command_N)
+    def _step_plant(self, command_N):
+        """One plant step with ``command_N`` through the actuator model, published; False if the plant diverged."""
+        applied = self.actuator.apply(command_N)
         try:
             self.state, outputs = self.plant.step(self.state, applied)
         except PlantDivergedError as error:
             k = self.outputs.step + 1
-            self._fail(f'the plant diverged at step {k} (t = {k * self.plant.dt:.6f} s): {error}')
+            self.scheduler.fail(f'the plant diverged at step {k} (t = {k * self.plant.dt:.6f} s): {error}')
             return False
         self.outputs = outputs
         self._publish(outputs)
@@ -359,16 +251,21 @@ class PlantNode(Node):
         np.maximum(self.uplift_max, out.support_uplift_m, out=self.uplift_max)
 
     # ----------------------------------------------------------------------------------- ending
-    def _fail(self, line):
-        self.error = line
+    def _report_error(self, line):
         print(f'plant: error: {line}', file=sys.stderr, flush=True)
         self.exit_code = EXIT_FAILURE
-        self._finish_run()
 
-    def _finish_run(self):
-        if not self.done:
-            self.done = True
-            self.finished_wall = time.monotonic()
+    @property
+    def done(self):
+        return self.scheduler.done
+
+    @property
+    def phase(self):
+        return self.scheduler.phase
+
+    @property
+    def fallback_steps(self):
+        return self.scheduler.fallback_steps
 
     def statistics(self):
         """EN 50318 statistics over the analysis section (clipped to the distance run), or None."""
@@ -384,7 +281,8 @@ class PlantNode(Node):
 
     def summary(self):
         stats, section = self.statistics() if self.outputs.step > 0 else (None, None)
-        wall = ((self.finished_wall or time.monotonic()) - self.started_wall) if self.started_wall else 0.0
+        scheduler = self.scheduler
+        wall = ((scheduler.finished_wall or time.monotonic()) - scheduler.started_wall) if scheduler.started_wall else 0.0
         sim = self.outputs.step * self.plant.dt
         p = self.params
         return {
@@ -393,8 +291,8 @@ class PlantNode(Node):
             'real_time_factor': sim / wall if wall > 0 else None, 'mode': p.mode, 'line': p.line,
             'pantograph': p.pantograph, 'speed_kmh': p.speed, 'spans': p.spans, 'dt_s': p.dt,
             'control_period_steps': p.control_period_steps, 'control': p.control, 'threshold': p.threshold,
-            'seed': p.seed, 'diagnostics': dict(self.diag.counts), 'fallback_steps': self.fallback_steps[:50],
-            'error': self.error, 'exit_code': self.exit_code,
+            'seed': p.seed, 'diagnostics': dict(self.diag.counts), 'fallback_steps': scheduler.fallback_steps[:50],
+            'error': scheduler.error, 'exit_code': self.exit_code,
         }
 
     def finish(self):

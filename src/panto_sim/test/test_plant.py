@@ -185,3 +185,16 @@ def test_scenario_bounds_are_one_line_errors():
         PlantScenario(spans=2)
     with pytest.raises(PantoInputError, match='unevenness wavelength must be > 0'):
         PlantScenario(unevenness_amplitude_m=0.01)
+
+
+def test_initial_state_writes_nothing_on_the_plant(beijing_tianjin, dsa380):
+    # The plant holds parameters and caches; the state is passed in. A plant that never made an
+    # initial state steps one made by another plant exactly as the plant that made it does.
+    scenario = PlantScenario(speed_kmh=300.0, spans=3)
+    maker, stepper = Plant(beijing_tianjin, dsa380, scenario), Plant(beijing_tianjin, dsa380, scenario)
+    before = dict(vars(maker))
+    state = maker.initial_state()
+    assert vars(maker).keys() == before.keys() and all(vars(maker)[key] is value for key, value in before.items())
+    (mine, own), (theirs, other) = maker.step(state, 10.0), stepper.step(state, 10.0)
+    assert own.contact_force_N == other.contact_force_N and np.array_equal(mine.y, theirs.y)
+    assert abs(own.contact_force_N - maker.uplift_force_N) < 0.05 * maker.uplift_force_N
