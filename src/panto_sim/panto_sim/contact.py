@@ -141,7 +141,7 @@ class ContactSolver:
 
     # -- droppers ----------------------------------------------------------------------------
     def _droppers_inside(self, lo, hi):
-        """Droppers with both ends in the DOF window [lo, hi): an index slice, droppers being numbered along the line."""
+        """Droppers with both ends in the DOF window [lo, hi): a slice when droppers are numbered along the line."""
         if self._droppers_ordered:
             first = bisect.bisect_left(self._dropper_cw_list, lo)
             return slice(first, max(first, bisect.bisect_left(self._dropper_mw_list, hi)))

@@ -17,7 +17,7 @@ FALLBACK_FORCE_N = 0.0
 
 
 def last_step(total_steps, speed_m_per_s, dt_s, distance_m=0.0, duration_s=0.0):
-    """The last step of a run: the line end, or earlier after ``distance_m`` travelled or ``duration_s`` simulated (0 = no limit)."""
+    """The last step: the line end, or earlier after ``distance_m`` or ``duration_s`` (0 = no limit)."""
     last = total_steps
     if distance_m > 0.0:
         last = min(last, int(math.floor(distance_m / (speed_m_per_s * dt_s) + 1e-9)))

@@ -92,7 +92,7 @@ class PlantParameters(ScenarioParameters):
 
 
 class PlantNode(Node):
-    """The plant core behind topics; see the module docstring for the protocol."""
+    """The plant core behind topics; the protocol (module docstring) runs in lockstep.LockstepScheduler."""
 
     def __init__(self, **node_options):
         super().__init__('plant', **node_options)
@@ -282,7 +282,8 @@ class PlantNode(Node):
     def summary(self):
         stats, section = self.statistics() if self.outputs.step > 0 else (None, None)
         scheduler = self.scheduler
-        wall = ((scheduler.finished_wall or time.monotonic()) - scheduler.started_wall) if scheduler.started_wall else 0.0
+        started, finished = scheduler.started_wall, scheduler.finished_wall
+        wall = ((finished or time.monotonic()) - started) if started else 0.0
         sim = self.outputs.step * self.plant.dt
         p = self.params
         return {

@@ -173,7 +173,8 @@ def test_an_incomplete_graph_fails_after_its_timeout():
     h = Harness(wait_for_graph=True, graph_timeout_s=2.0, graph_missing=lambda: 'publisher on x (0/1)')
     h.now += 2.25
     h.scheduler.tick()
-    assert h.scheduler.done and h.errors == ['the graph is incomplete after graph_timeout_s=2 s: no publisher on x (0/1)']
+    assert h.scheduler.done
+    assert h.errors == ['the graph is incomplete after graph_timeout_s=2 s: no publisher on x (0/1)']
     h.scheduler.tick()                                # done: nothing more happens
     assert len(h.errors) == 1 and h.initial_published == 0
 
