@@ -3,10 +3,11 @@ import numpy as np
 import pytest
 
 from panto_msgs_py.errors import PantoInputError
+from panto_sim import contact
 from panto_sim.contact import ContactSolver
 from panto_sim.offline import simulate
 from panto_sim.params import PlantScenario, WireParameters
-from panto_sim.plant import Plant
+from panto_sim.plant import Plant, PlantDivergedError
 
 
 def _undamped(line):
@@ -198,3 +199,26 @@ def test_initial_state_writes_nothing_on_the_plant(beijing_tianjin, dsa380):
     (mine, own), (theirs, other) = maker.step(state, 10.0), stepper.step(state, 10.0)
     assert own.contact_force_N == other.contact_force_N and np.array_equal(mine.y, theirs.y)
     assert abs(own.contact_force_N - maker.uplift_force_N) < 0.05 * maker.uplift_force_N
+
+
+def test_an_active_set_that_does_not_settle_is_a_divergence_naming_the_step(beijing_tianjin, dsa380, monkeypatch):
+    # With one iteration allowed, the first step whose contact or slack set changes cannot settle.
+    scenario = PlantScenario(speed_kmh=360.0, spans=4, unevenness_amplitude_m=0.03, unevenness_wavelength_m=3.0)
+    plant = Plant(beijing_tianjin, dsa380, scenario)
+    state = plant.initial_state()
+    iterations = []
+    for _ in range(1500):
+        state, outputs = plant.step(state, 0.0)
+        iterations.append(outputs.active_set_iterations)
+        if outputs.active_set_iterations > 1:
+            break
+    first_change = len(iterations)
+    assert iterations[-1] > 1 and set(iterations[:-1]) == {1}
+    monkeypatch.setattr(contact, 'MAX_ACTIVE_SET_ITERATIONS', 1)
+    plant = Plant(beijing_tianjin, dsa380, scenario)      # fresh caches: the same steps, bit for bit
+    state = plant.initial_state()
+    for _ in range(first_change - 1):
+        state, _ = plant.step(state, 0.0)
+    with pytest.raises(PlantDivergedError, match=rf'^contact/dropper active set did not settle in 1 iterations at '
+                                                 rf'step {first_change}$'):
+        plant.step(state, 0.0)
