@@ -5,13 +5,11 @@ with ``command(outputs) -> force`` (called with the plant outputs of step k, ret
 the actuator is asked to apply over [t_k, t_k+1]); ``None`` runs the passive pantograph.
 """
 import dataclasses
-import math
 import sys
 import time
 
 import numpy as np
 
-from panto_msgs_py.errors import PantoInputError
 from panto_sim.metrics import DEFAULT_ANALYSIS_SPANS, central_section, en50318_statistics
 
 
@@ -60,18 +58,6 @@ class RunResult:
         arrays = {f.name: getattr(self, f.name) for f in dataclasses.fields(self) if getattr(self, f.name) is not None}
         arrays['section_m'] = np.asarray(self.section_m)
         np.savez_compressed(path, **arrays)
-
-
-def stop_step(plant, distance_m=0.0, duration_s=0.0):
-    """The last step of a run that stops after ``distance_m`` travelled or ``duration_s`` simulated (0 = no limit)."""
-    last = plant.total_steps
-    if distance_m > 0.0:
-        last = min(last, int(math.floor(distance_m / (plant.speed * plant.dt) + 1e-9)))
-    if duration_s > 0.0:
-        last = min(last, int(math.floor(duration_s / plant.dt + 1e-9)))
-    if last < 1:
-        raise PantoInputError(f'distance_m={distance_m!r} m / duration_s={duration_s!r} s is less than one step')
-    return last
 
 
 def simulate(plant, control_loop=None, steps=None, analysis_spans=DEFAULT_ANALYSIS_SPANS, record_support_history=False,

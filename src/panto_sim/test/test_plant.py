@@ -1,14 +1,13 @@
 """The coupled plant against analytic solutions, conservation laws and its own refinements."""
-import dataclasses
-
 import numpy as np
 import pytest
 
 from panto_msgs_py.errors import PantoInputError
-from panto_sim.catenary import hermite_shape
+from panto_sim import contact
+from panto_sim.contact import ContactSolver
 from panto_sim.offline import simulate
 from panto_sim.params import PlantScenario, WireParameters
-from panto_sim.plant import Plant, PlantState
+from panto_sim.plant import Plant, PlantDivergedError
 
 
 def _undamped(line):
@@ -37,7 +36,7 @@ def test_wave_travels_along_the_contact_wire_at_sqrt_T_over_rho(beijing_tianjin,
     slope = -2.0 * (node_x - centre) / width ** 2 * bump
     y[cw_w[cw_w >= 0]] = bump[cw_w >= 0]
     y[cw_theta] = slope
-    state = dataclasses.replace(start, y=y)
+    state = start._replace(y=y)
     steps = 1000
     for _ in range(steps):
         state, _ = plant.step(state, 0.0)
@@ -53,16 +52,18 @@ def test_wave_travels_along_the_contact_wire_at_sqrt_T_over_rho(beijing_tianjin,
 
 def _run_energy(plant, steps, kick):
     state = plant.initial_state()
-    state = dataclasses.replace(state, qd=state.qd + kick)
+    state = state._replace(qd=state.qd + kick)
     outputs = plant.initial_outputs(state)
     catenary = plant.catenary
     cw, mw = catenary.dropper_cw, catenary.dropper_mw
     kd, tension0 = plant.kd, plant.dropper_tension0
+    M, K = catenary.M, catenary.K
+    Mp, Kp = plant.pantograph.mass_matrix(), plant.pantograph.stiffness_matrix()
 
     def energy(state, outputs):
         u, v, q, qd = state.u, state.v, state.q, state.qd
-        kinetic = 0.5 * v @ (plant.M @ v) + 0.5 * qd @ plant.Mp @ qd
-        strain = 0.5 * u @ (plant.K @ u) + 0.5 * q @ plant.Kp @ q
+        kinetic = 0.5 * v @ (M @ v) + 0.5 * qd @ Mp @ qd
+        strain = 0.5 * u @ (K @ u) + 0.5 * q @ Kp @ q
         # A slack dropper stores only what the linear spring stores up to the slack point.
         stretch = u[mw] - u[cw]
         slack_point = -tension0 / kd
@@ -123,7 +124,9 @@ def test_windowed_influence_columns_equal_full_solves(beijing_tianjin, dsa380):
     scenario = PlantScenario(speed_kmh=360.0, spans=4)
     windowed = Plant(beijing_tianjin, dsa380, scenario)
     full = Plant(beijing_tianjin, dsa380, scenario)
-    full._window = full.catenary.dof_count              # every "window" is the whole line
+    # Every "window" is the whole line; a fresh solver, as the plant cached its first elements when built.
+    full.catenary_newmark.factor.window = full.catenary.dof_count
+    full.contact = ContactSolver(full.catenary, full.catenary_newmark.factor, full.kc, full.kd)
     a = simulate(windowed, steps=1500)
     b = simulate(full, steps=1500)
     np.testing.assert_allclose(a.contact_force_N, b.contact_force_N, rtol=0, atol=1e-9)
@@ -183,3 +186,39 @@ def test_scenario_bounds_are_one_line_errors():
         PlantScenario(spans=2)
     with pytest.raises(PantoInputError, match='unevenness wavelength must be > 0'):
         PlantScenario(unevenness_amplitude_m=0.01)
+
+
+def test_initial_state_writes_nothing_on_the_plant(beijing_tianjin, dsa380):
+    # The plant holds parameters and caches; the state is passed in. A plant that never made an
+    # initial state steps one made by another plant exactly as the plant that made it does.
+    scenario = PlantScenario(speed_kmh=300.0, spans=3)
+    maker, stepper = Plant(beijing_tianjin, dsa380, scenario), Plant(beijing_tianjin, dsa380, scenario)
+    before = dict(vars(maker))
+    state = maker.initial_state()
+    assert vars(maker).keys() == before.keys() and all(vars(maker)[key] is value for key, value in before.items())
+    (mine, own), (theirs, other) = maker.step(state, 10.0), stepper.step(state, 10.0)
+    assert own.contact_force_N == other.contact_force_N and np.array_equal(mine.y, theirs.y)
+    assert abs(own.contact_force_N - maker.uplift_force_N) < 0.05 * maker.uplift_force_N
+
+
+def test_an_active_set_that_does_not_settle_is_a_divergence_naming_the_step(beijing_tianjin, dsa380, monkeypatch):
+    # With one iteration allowed, the first step whose contact or slack set changes cannot settle.
+    scenario = PlantScenario(speed_kmh=360.0, spans=4, unevenness_amplitude_m=0.03, unevenness_wavelength_m=3.0)
+    plant = Plant(beijing_tianjin, dsa380, scenario)
+    state = plant.initial_state()
+    iterations = []
+    for _ in range(1500):
+        state, outputs = plant.step(state, 0.0)
+        iterations.append(outputs.active_set_iterations)
+        if outputs.active_set_iterations > 1:
+            break
+    first_change = len(iterations)
+    assert iterations[-1] > 1 and set(iterations[:-1]) == {1}
+    monkeypatch.setattr(contact, 'MAX_ACTIVE_SET_ITERATIONS', 1)
+    plant = Plant(beijing_tianjin, dsa380, scenario)      # fresh caches: the same steps, bit for bit
+    state = plant.initial_state()
+    for _ in range(first_change - 1):
+        state, _ = plant.step(state, 0.0)
+    with pytest.raises(PlantDivergedError, match=rf'^contact/dropper active set did not settle in 1 iterations at '
+                                                 rf'step {first_change}$'):
+        plant.step(state, 0.0)

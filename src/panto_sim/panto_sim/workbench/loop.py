@@ -23,7 +23,8 @@ from panto_msgs_py.errors import PantoInputError
 from panto_msgs_py.pantograph import load_pantograph
 from panto_sim.actuator import ActuatorModel
 from panto_sim.metrics import run_figures
-from panto_sim.offline import RunResult, simulate, stop_step
+from panto_sim.lockstep import last_step
+from panto_sim.offline import RunResult, simulate
 from panto_sim.sensors import SensorStage
 from panto_sim.workbench.design import build_plant, catenary_stiffness, scenario_gain
 from panto_sim.workbench.scenario import parse_actuator
@@ -99,7 +100,7 @@ def derive_run_thresholds(scenario, plant, k_bar, gain):
     unprocessed = scenario.replace(threshold=False, thresholds_N=None)
     series = simulate(plant, control_loop=build_loop(unprocessed, plant, k_bar, gain, None),
                       actuator=build_actuator(unprocessed, plant),
-                      steps=stop_step(plant, scenario.distance_m, scenario.duration_s),
+                      steps=last_step(plant.total_steps, plant.speed, plant.dt, scenario.distance_m, scenario.duration_s),
                       analysis_spans=scenario.analysis_spans)
     return derive_thresholds(series.commanded_force_N[1:])
 
@@ -145,7 +146,7 @@ def run(scenario, *, progress=False, on_step=None, plant=None, mcap_writer=None)
             callback(outputs, commanded, control_loop)
     try:
         series = simulate(plant, control_loop=loop, actuator=build_actuator(scenario, plant),
-                          steps=stop_step(plant, scenario.distance_m, scenario.duration_s),
+                          steps=last_step(plant.total_steps, plant.speed, plant.dt, scenario.distance_m, scenario.duration_s),
                           analysis_spans=scenario.analysis_spans, progress=progress,
                           on_step=each_step if callbacks else None)
     finally:
