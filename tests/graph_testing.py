@@ -7,8 +7,12 @@ from rclpy.parameter import Parameter
 
 from panto_msgs_py import convert, topics
 from panto_msgs_py.node_support import make_executor, spin_until
+from panto_sim.workbench import Scenario
+from panto_sim.workbench.design import catenary_stiffness
 
-SCENARIO = {'line': 'beijing_tianjin', 'speed': 300.0, 'spans': 4, 'pantograph': 'dsa380', 'seed': 7}
+# k_bar is an input of the estimator and the controller: the stored fit of the line, as run_sil.sh passes it.
+SCENARIO = {'line': 'beijing_tianjin', 'speed': 300.0, 'spans': 4, 'pantograph': 'dsa380', 'seed': 7,
+            'catenary_stiffness': catenary_stiffness(Scenario())}
 
 
 def overrides(values):

@@ -1,49 +1,36 @@
 """Small recorded runs shared by the recording, report and replay tests (on sys.path via pytest.ini).
 
-One plant (Beijing-Tianjin, 4 spans, 280 km/h, dt 1 ms: 1851 steps, about 1 s each run), run
+One scenario (Beijing-Tianjin, 4 spans, 280 km/h, dt 1 ms: 1851 steps, about 1 s each run), run
 passive and closed by the paper's gain (Zhang et al. 2019, Sec. IV-B), each written to MCAP by the
-offline writer. Session-scoped: built once per pytest session.
+offline writer. Session-scoped (registered in conftest.py): built once per pytest session.
 """
 import dataclasses
 
-import pytest
+from panto_controller.hinf_lmi import paper_gain
+from panto_sim.workbench import Scenario
+from panto_sim.workbench.design import build_plant
+from panto_sim.workbench.mcap_run import run_to_mcap
 
-SPANS = 4
-SPEED_KMH = 280.0
-SEED = 7
+SCENARIO = Scenario(spans=4, speed_kmh=280.0, seed=7, control=True, gain_K=tuple(float(v) for v in paper_gain()))
 
 
 @dataclasses.dataclass
 class OfflineRuns:
     plant: object
-    settings: object
+    scenario: object          # the active run's Scenario (the passive one: control=False)
+    gain: object              # panto_controller.control_law.Gain of the active run
     passive_path: object
     active_path: object
-    passive: object       # RunResult
+    passive: object           # RunResult
     active: object
+    passive_statistics: dict  # what `panto simulate --json` prints for each
+    active_statistics: dict
 
 
-def build_plant(spans=SPANS, speed=SPEED_KMH):
-    from panto_sim.cli import build_plant as cli_build_plant
-    from panto_sim.cli import make_parser
-    args = make_parser().parse_args(['simulate', '--spans', str(spans), '--speed', str(speed)])
-    return cli_build_plant(args)
-
-
-def loop_settings(plant, seed=SEED, control=True):
-    from panto_controller.hinf_lmi import paper_gain
-    from panto_sim.closed_loop import LoopSettings, default_catenary_stiffness
-    return LoopSettings(catenary_stiffness_N_per_m=default_catenary_stiffness(plant), K=tuple(paper_gain()),
-                        gamma=1.5, control=control, seed=seed)
-
-
-@pytest.fixture(scope='session')
-def offline_runs(tmp_path_factory):
-    from panto_sim.mcap_offline import simulate_to_mcap
-    directory = tmp_path_factory.mktemp('offline_runs')
-    plant = build_plant()
-    settings = loop_settings(plant)
+def make_offline_runs(directory):
+    plant = build_plant(SCENARIO)
     passive_path, active_path = directory / 'passive.mcap', directory / 'active.mcap'
-    passive = simulate_to_mcap(passive_path, plant)
-    active = simulate_to_mcap(active_path, plant, settings)
-    return OfflineRuns(plant, settings, passive_path, active_path, passive, active)
+    passive = run_to_mcap(SCENARIO.replace(control=False), passive_path, plant=plant)
+    active = run_to_mcap(SCENARIO, active_path, plant=plant)
+    return OfflineRuns(plant, SCENARIO, active.gain, passive_path, active_path, passive.series, active.series,
+                       passive.statistics, active.statistics)

@@ -1,8 +1,9 @@
 """The four nodes in one process on one executor (explicit Context, spin until done or a deadline).
 
 * The golden property: the lock-step graph's trace (contact force, pantograph state, measurements,
-  estimates, commands) equals :func:`panto_sim.closed_loop.run_closed_loop` with the same settings
-  and seed, bit for bit, single- and multi-rate.
+  estimates, commands) equals :func:`panto_sim.workbench.run` of the scenario the same node
+  parameters describe (``Scenario.from_node_parameters``, the one mapping), bit for bit, single- and
+  multi-rate, with thresholding and with a gain file.
 * The closed loop reduces sigma(F) against the passive run of the same graph.
 """
 import numpy as np
@@ -10,8 +11,10 @@ import pytest
 
 from graph_testing import SCENARIO, Graph
 from panto_msgs_py import topics
-from panto_msgs_py.node_support import ScenarioParameters
-from panto_sim.closed_loop import LoopSettings, default_catenary_stiffness, run_closed_loop
+from panto_controller.control_law import ControllerSettings
+from panto_controller.design import write_gain_yaml
+from panto_sim.workbench import Scenario, run
+from panto_sim.workbench.design import scenario_gain
 
 
 def _run(params, executor='single', node_params=None):
@@ -27,24 +30,11 @@ def _run(params, executor='single', node_params=None):
         graph.close()
 
 
-def _offline(params, K, gamma, k_bar, steps, controller_params=None):
-    scenario = ScenarioParameters(**{k: v for k, v in params.items() if k in ScenarioParameters.__dataclass_fields__})
-    plant = scenario.build_plant()
-    # k_bar from the estimator node: the Eq. (9) least-squares fit is not bit-reproducible from one
-    # call to the next (last-ulp differences), so the comparison takes the value the node used.
-    assert k_bar == pytest.approx(default_catenary_stiffness(plant), rel=1e-9)
-    c = controller_params or {}
-    loop = {}
-    if scenario.threshold:
-        loop['thresholds_N'] = (c['threshold_u_s'], c['threshold_u_h'], c['threshold_u_l'])
-    for name, field in (('force_washout_cutoff', 'force_washout_cutoff_Hz'),
-                        ('threshold_decision_cutoff', 'threshold_decision_cutoff_Hz')):
-        if name in c:
-            loop[field] = c[name]
-    settings = LoopSettings(catenary_stiffness_N_per_m=k_bar, K=K, gamma=gamma,
-                            control=scenario.control, seed=scenario.seed, threshold=scenario.threshold,
-                            control_period_steps=scenario.control_period_steps, **loop)
-    return run_closed_loop(plant, settings, steps=steps)
+def _offline(params, node_params):
+    merged = dict(params)
+    for values in node_params.values():
+        merged.update(values)
+    return run(Scenario.from_node_parameters(merged))
 
 
 # Thresholding on, every controller setting off its default (thresholds as parameters), the same
@@ -53,19 +43,31 @@ THRESHOLDED = {'threshold_u_s': 2.0, 'threshold_u_h': 15.0, 'threshold_u_l': -12
                'force_washout_cutoff': 0.25, 'threshold_decision_cutoff': 6.0}
 
 
-@pytest.mark.parametrize('period,threshold', [(1, False), (4, False), (1, True)],
-                         ids=['period1', 'period4', 'thresholded'])
-def test_lockstep_graph_equals_offline_loop(period, threshold):
+@pytest.mark.parametrize('period,threshold,gain_file', [(1, False, False), (4, False, False), (1, True, False),
+                                                      (1, False, True)],
+                         ids=['period1', 'period4', 'thresholded', 'gain_file'])
+def test_lockstep_graph_equals_offline_loop(period, threshold, gain_file, tmp_path):
     params = dict(SCENARIO, distance_m=40.0, control_period_steps=period, threshold=threshold)
-    controller_params = THRESHOLDED if threshold else {}
-    graph, steps = _run(params, node_params={'controller': controller_params})
+    controller_params = dict(THRESHOLDED) if threshold else {}
+    if gain_file:
+        # a gain designed for u_max = 60 N: the file's bound, not the u_max parameter, saturates the force
+        path = tmp_path / 'gain.yaml'
+        design = scenario_gain(Scenario(control=True, controller_settings=ControllerSettings(u_max=60.0)),
+                               SCENARIO['catenary_stiffness']).design
+        write_gain_yaml(path, design)
+        controller_params.update(gain_file=str(path), u_max=100.0)
+    node_params = {'controller': controller_params}
+    graph, steps = _run(params, node_params=node_params)
     controller = graph.nodes['controller']
     assert graph.plant.exit_code == 0 and steps == graph.plant.last_step
+    offline_result = _offline(params, node_params)
+    offline = offline_result.series
+    assert controller.gain.K == offline_result.gain.K and controller.gain.u_max_N == offline_result.gain.u_max_N
+    if gain_file:
+        assert controller.gain.u_max_N == 60.0
     if threshold:
-        assert controller.settings.force_washout_cutoff_Hz == 0.25
-        assert controller.settings.threshold_decision_cutoff_Hz == 6.0
-    offline = _offline(params, controller.K, controller.gamma, graph.nodes['estimator'].catenary_stiffness_N_per_m, steps,
-                       controller_params)
+        assert offline_result.scenario.controller_settings.force_washout_cutoff == 0.25
+        assert offline_result.scenario.controller_settings.threshold_decision_cutoff == 6.0
     observed = graph.observer
     dt_ns = graph.plant.dt_ns
     n = steps + 1
@@ -95,8 +97,6 @@ def test_closed_loop_reduces_contact_force_deviation():
     passive, _ = _run(dict(SCENARIO, control=False), executor='events')
     sigma_active = active.plant.summary()['statistics']['std_N']
     sigma_passive = passive.plant.summary()['statistics']['std_N']
-    print(f'sigma(F): passive {sigma_passive:.3f} N, active {sigma_active:.3f} N, '
-          f'reduction {100 * (1 - sigma_active / sigma_passive):.1f} %')
     assert sigma_active < 0.8 * sigma_passive
     assert not any(passive.observer.data[topics.ACTUATOR_FORCE].values())   # passive: 0 N every step
 

@@ -91,7 +91,10 @@ def lowpass(signal, sample_rate_hz, cutoff_hz=FORCE_BAND_HZ, order=4):
     if cutoff_hz >= 0.5 * sample_rate_hz:
         return np.asarray(signal, dtype=float).copy()
     sos = scipy.signal.butter(order, cutoff_hz, fs=sample_rate_hz, output='sos')
-    return scipy.signal.sosfiltfilt(sos, np.asarray(signal, dtype=float))
+    signal = np.asarray(signal, dtype=float)
+    if signal.size <= 3 * (2 * len(sos) + 1):      # sosfiltfilt's edge padding needs more samples
+        raise PantoInputError(f'{signal.size} samples are too few to low-pass at {cutoff_hz:g} Hz; run longer')
+    return scipy.signal.sosfiltfilt(sos, signal)
 
 
 def rms(values):
@@ -233,6 +236,14 @@ def estimator_rmse(estimated_state, true_displacement_m, true_velocity_m_per_s, 
 
 # ----------------------------------------------------------------------------------------- one run
 
+def _or_none(function, *args):
+    """``function(*args)``, or None when its window holds too few samples (a run stopped early)."""
+    try:
+        return function(*args)
+    except PantoInputError:
+        return None
+
+
 def run_figures(run, analysis_spans=DEFAULT_ANALYSIS_SPANS):
     """Every figure of merit of one run, as the JSON of ``panto simulate`` and ``panto report`` prints it.
 
@@ -240,17 +251,19 @@ def run_figures(run, analysis_spans=DEFAULT_ANALYSIS_SPANS):
     ``dt_s``, ``span_m``, ``section_m``, ``position_m``, ``contact_force_N``,
     ``collector_acceleration_m_per_s2``, ``commanded_force_N``, ``support_positions_m``,
     ``support_uplift_max_m``, ``estimated_state`` (or None), ``pantograph_displacement_m``,
-    ``pantograph_velocity_m_per_s``.
+    ``pantograph_velocity_m_per_s``. The section is clipped to the distance run (a run stopped
+    early); a figure whose window then holds too few samples is None.
     """
     rate = 1.0 / run.dt_s
-    section = tuple(run.section_m)
-    figures = en50318_statistics(run.position_m, run.contact_force_N, np.asarray(run.support_uplift_max_m)[None, :],
-                                 run.support_positions_m, rate, section)
-    figures['std_N_window_range'] = window_std_range(run.position_m, run.contact_force_N, rate,
-                                                     span_windows(run.position_m, run.span_m, analysis_spans))
-    figures['long_window_mean_force_N'] = long_window_mean(run.position_m, run.contact_force_N, run.span_m)
-    figures['collector_acceleration_std_m_per_s2'] = filtered_std(run.collector_acceleration_m_per_s2,
-                                                                  run.position_m, rate, section)
+    section = (run.section_m[0], min(run.section_m[1], float(run.position_m[-1])))
+    statistics = _or_none(en50318_statistics, run.position_m, run.contact_force_N,
+                          np.asarray(run.support_uplift_max_m)[None, :], run.support_positions_m, rate, section)
+    figures = statistics if statistics is not None else dict.fromkeys(STATISTIC_KEYS)
+    figures['std_N_window_range'] = _or_none(window_std_range, run.position_m, run.contact_force_N, rate,
+                                             span_windows(run.position_m, run.span_m, analysis_spans))
+    figures['long_window_mean_force_N'] = _or_none(long_window_mean, run.position_m, run.contact_force_N, run.span_m)
+    figures['collector_acceleration_std_m_per_s2'] = _or_none(filtered_std, run.collector_acceleration_m_per_s2,
+                                                              run.position_m, rate, section)
     mask = inside(run.position_m, section)
     command = np.asarray(run.commanded_force_N, dtype=float)
     figures['control_force_rms_N'] = rms(command[mask])

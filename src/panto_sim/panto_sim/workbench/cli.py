@@ -30,7 +30,7 @@ from panto_sim.workbench.design import (STIFFNESS_FIT_POINTS, STIFFNESS_FIT_SPAN
 from panto_sim.workbench.experiments import ExperimentOptions, experiment_table, run_paper_experiments, to_json
 from panto_sim.workbench.figures import plot_contact_force, plot_design_sweep
 from panto_sim.workbench.loop import run, save_npz
-from panto_sim.workbench.mcap_run import McapRunWriter
+from panto_sim.workbench.mcap_run import run_to_mcap
 from panto_sim.workbench.report import DEFAULT_OUT_DIR, json_clean, report_runs
 from panto_sim.workbench.scenario import DEFAULT_LINE, DEFAULT_PANTOGRAPH, Scenario
 from panto_sim.workbench.tables import markdown_table
@@ -136,15 +136,14 @@ def _print(summary, as_json):
 def cmd_simulate(args):
     scenario = scenario_from_arguments(args)
     out = pathlib.Path(args.out) if args.out else None
-    writer = None
     if out is not None:
         if out.suffix not in ('.mcap', '.npz'):
             raise PantoInputError(f'--out {out}: the run is written as NAME.mcap (recording) or NAME.npz (arrays)')
         out.parent.mkdir(parents=True, exist_ok=True)
-        if out.suffix == '.mcap':
-            def writer(plant, scenario, gain, k_bar, thresholds):
-                return McapRunWriter(out, plant, scenario, gain)
-    result = run(scenario, progress=not args.json, mcap_writer=writer)
+    if out is not None and out.suffix == '.mcap':
+        result = run_to_mcap(scenario, out, progress=not args.json)
+    else:
+        result = run(scenario, progress=not args.json)
     summary = dict(result.statistics)
     if out is not None:
         if out.suffix == '.npz':

@@ -38,6 +38,7 @@ from panto_msgs_py import topics as T
 from panto_msgs_py.convert import ns_from_seconds
 from panto_msgs_py.recording import RunRecorder, run_metadata
 from panto_sim.metrics import central_section
+from panto_sim.workbench.loop import run
 
 RUN_END_METADATA_NAME = 'panto_run_end'
 
@@ -171,3 +172,10 @@ class McapRunWriter:
 
     def __exit__(self, exc_type, exc, tb):
         self.close()
+
+
+def run_to_mcap(scenario, path, *, plant=None, metadata=None, progress=False):
+    """:func:`panto_sim.workbench.run` of ``scenario``, every step written to the MCAP file ``path``."""
+    def writer(plant, scenario, gain, k_bar, thresholds):
+        return McapRunWriter(path, plant, scenario, gain, metadata)
+    return run(scenario, plant=plant, progress=progress, mcap_writer=writer)
