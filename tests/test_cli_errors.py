@@ -7,7 +7,7 @@ CASES = [
      "panto design: error: unknown line 'nope': choose one of beijing_tianjin, en50318_2002 or give a path to a YAML file"),
     (['design', 'controller', '--spans', '3', '--rho', '1e6'], None),   # infeasible LMI: checked below
     (['design', 'controller', '--spans', '3', '--u-max', '-5'],
-     'panto design: error: controller.u_max=-5 N is outside the allowed range (0, 100000] N'),
+     'panto design: error: u_max=-5.0 N is outside the allowed range (0, 100000] N'),
     (['experiment', 'paper', '--seeds', '0'], 'panto experiment: error: argument --seeds: 0 is outside the allowed range [1, 50]'),
     (['simulate', '--speed', 'nan', '--no-plot'], 'panto simulate: error: speed=nan must be a finite number'),
     (['simulate', '--threshold', 'on', '--spans', '3', '--no-plot'],
@@ -15,7 +15,7 @@ CASES = [
     (['simulate', '--seed', '-1', '--spans', '3', '--no-plot'],
      'panto simulate: error: seed=-1 must be a whole number in [0, 2^63)'),
     (['simulate', '--actuator', 'lag:x', '--no-plot'],
-     "panto simulate: error: argument --actuator: 'lag:x' must be none, delay:STEPS or lag:SECONDS, e.g. lag:0.01"),
+     "panto simulate: error: actuator='lag:x' must be none, delay:STEPS or lag:SECONDS, e.g. lag:0.01"),
     (['simulate', '--presag-per-mille', '5', '--spans', '3', '--no-plot'],
      'panto simulate: error: line beijing_tianjin: the dropper at 33.5 m in the span would push rather than hold the '
      'contact wire (static tension -111.0 N); check droppers.positions_m and contact_wire.presag_per_mille'),

@@ -7,12 +7,13 @@ import pytest
 
 from panto_msgs_py import topics as T
 from panto_msgs_py.recording import read_metadata, read_parameters, read_run
-from panto_runs import offline_runs  # noqa: F401  (session fixture)
+from panto_sim.workbench import Scenario, run
+from panto_sim.workbench.mcap_run import McapRunWriter, run_parameters
 
 LOOP_TOPICS = ('/clock', '/plant/pantograph_state', '/plant/contact_force', '/plant/collector_acceleration',
                '/plant/contact_point', '/plant/support_uplift', '/plant/applied_force', '/sensors/displacement',
                '/estimator/state', '/controller/actuator_force')
-PASSIVE_TOPICS = tuple(t for t in LOOP_TOPICS if t not in ('/sensors/displacement', '/estimator/state'))
+PASSIVE_TOPICS = LOOP_TOPICS    # a passive run still measures and estimates (as the graph does), u = 0
 
 
 def test_project_reader_counts_stamps_and_values(offline_runs):
@@ -27,8 +28,9 @@ def test_project_reader_counts_stamps_and_values(offline_runs):
         np.testing.assert_array_equal(run[topic]['t_ns'], expected_t)
         np.testing.assert_array_equal(run[topic]['log_time_ns'], expected_t)
     assert run[T.CONTROLLER_GAIN]['count'] == 1
-    np.testing.assert_array_equal(run[T.CONTROLLER_GAIN]['K'][0], offline_runs.settings.K)
-    assert run[T.CONTROLLER_GAIN]['gamma'][0] == 1.5
+    np.testing.assert_array_equal(run[T.CONTROLLER_GAIN]['K'][0], offline_runs.gain.K)
+    assert run[T.CONTROLLER_GAIN]['gamma'][0] == offline_runs.gain.gamma   # the H-inf norm the paper's K achieves
+    assert 0.2 < offline_runs.gain.gamma < 1.0
     # The recorded numbers are the runner's numbers, bit for bit.
     np.testing.assert_array_equal(run[T.CONTACT_FORCE]['z'], result.contact_force_N)
     np.testing.assert_array_equal(run[T.CONTACT_POINT]['x'], result.position_m)
@@ -47,7 +49,7 @@ def test_project_reader_counts_stamps_and_values(offline_runs):
     assert run[T.CONTACT_FORCE]['frame_id'] == 'collector'
 
 
-def test_passive_run_has_no_sensor_estimator_or_gain(offline_runs):
+def test_passive_run_has_no_gain_and_no_force(offline_runs):
     run = read_run(offline_runs.passive_path)
     assert set(run) == set(PASSIVE_TOPICS)
     assert all(run[t]['count'] == offline_runs.passive.steps + 1 for t in PASSIVE_TOPICS)
@@ -55,25 +57,21 @@ def test_passive_run_has_no_sensor_estimator_or_gain(offline_runs):
 
 
 def test_metadata_identifies_and_reruns_the_run(offline_runs):
-    from panto_sim.closed_loop import LoopSettings
-    from panto_sim.mcap_offline import run_parameters
     meta = read_metadata(offline_runs.active_path)
     run = meta['panto_run']
     assert run['seed'] == '7' and run['line'] == 'beijing_tianjin' and run['pantograph'] == 'dsa380'
     assert float(run['speed_kmh']) == 280.0 and run['mode'] == 'offline' and run['control'] == 'on'
-    assert json.loads(run['controller_gain']) == list(offline_runs.settings.K)
-    assert float(run['controller_gamma']) == 1.5
+    assert json.loads(run['controller_gain']) == list(offline_runs.gain.K)
+    assert float(run['controller_gamma']) == offline_runs.gain.gamma
     assert {'panto_sim', 'panto_msgs_py', 'numpy', 'mcap'} <= set(json.loads(run['package_versions']))
     assert run['dt_ns'] == '1000000' and json.loads(run['analysis_section_m']) == [48.0, 144.0]
     assert meta['panto_run_end']['steps_written'] == str(offline_runs.active.steps + 1)
     params = read_parameters(offline_runs.active_path)
-    assert params == json.loads(json.dumps(run_parameters(offline_runs.plant, offline_runs.settings)))
-    # The stored parameters rebuild the loop settings of the run.
-    loop = dict(params['loop'])
-    loop['K'], loop['thresholds_N'] = tuple(loop['K']), tuple(loop['thresholds_N'])
-    assert LoopSettings(**loop) == offline_runs.settings
+    assert params == json.loads(json.dumps(run_parameters(offline_runs.plant, offline_runs.scenario)))
+    # The stored parameters rebuild the scenario of the run.
+    assert Scenario.from_dict(params['run']) == offline_runs.scenario
     passive = read_metadata(offline_runs.passive_path)['panto_run']
-    assert passive['control'] == 'passive' and passive['parameter_digest'] != run['parameter_digest']
+    assert passive['control'] == 'off' and passive['parameter_digest'] != run['parameter_digest']
 
 
 @pytest.mark.filterwarnings('ignore::DeprecationWarning')   # mcap_ros2.reader's own deprecation notice
@@ -120,19 +118,14 @@ def test_a_run_cut_short_reads_up_to_its_last_chunk(offline_runs, tmp_path):
 
 
 def test_writer_closes_the_file_when_the_run_fails(tmp_path):
-    from panto_runs import build_plant
-    from panto_sim.mcap_offline import McapRunWriter
-    from panto_sim.offline import simulate
-    plant = build_plant(spans=3)
     path = tmp_path / 'failed.mcap'
 
     def failing(outputs, commanded, loop):
-        writer.on_step(outputs, commanded, loop)
         if outputs.step == 100:
             raise RuntimeError('stop')
     with pytest.raises(RuntimeError):
-        with McapRunWriter(path, plant, None, {'note': 'aborted'}) as writer:
-            simulate(plant, on_step=failing)
-    run = read_run(path)
-    assert run.complete and run[T.CONTACT_FORCE]['count'] == 101
-    assert run.metadata['panto_run']['note'] == 'aborted'
+        run(Scenario(spans=3), on_step=failing, mcap_writer=lambda plant, scenario, gain, k_bar, thresholds:
+            McapRunWriter(path, plant, scenario, gain, {'note': 'aborted'}))
+    recorded = read_run(path)
+    assert recorded.complete and recorded[T.CONTACT_FORCE]['count'] == 101
+    assert recorded.metadata['panto_run']['note'] == 'aborted'

@@ -6,7 +6,7 @@ import pytest
 
 from panto_msgs_py import topics as T
 from panto_msgs_py.recording import read_run
-from panto_runs import SEED, SPANS, SPEED_KMH, offline_runs  # noqa: F401  (session fixture)
+from panto_runs import SCENARIO
 from ros_helpers import ros_context, spin_until
 
 pytestmark = pytest.mark.filterwarnings('ignore::DeprecationWarning')
@@ -44,8 +44,10 @@ def test_replayed_measurements_give_the_recorded_estimates(offline_runs):
     steps = recorded[T.ESTIMATOR_STATE]['count']
     with ros_context() as context:
         estimator = EstimatorNode(context=context, parameter_overrides=[
-            Parameter('line', value='beijing_tianjin'), Parameter('speed', value=SPEED_KMH),
-            Parameter('spans', value=SPANS), Parameter('pantograph', value='dsa380'), Parameter('seed', value=SEED)])
+            Parameter('line', value=SCENARIO.line), Parameter('speed', value=SCENARIO.speed_kmh),
+            Parameter('spans', value=SCENARIO.spans), Parameter('pantograph', value=SCENARIO.pantograph),
+            Parameter('seed', value=SCENARIO.seed),
+            Parameter('catenary_stiffness', value=offline_runs.active_statistics['catenary_stiffness_N_per_m'])])
         replay = _replay(context, offline_runs.active_path, topics=[T.DISPLACEMENT, T.ACTUATOR_FORCE],
                          wait_for=T.ESTIMATOR_STATE, settle_s=0.05)
         probe = rclpy.create_node('probe', context=context)

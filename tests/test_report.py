@@ -1,51 +1,77 @@
-"""``panto report``: numbers equal the runner's, comparisons, figures, JSON, one-line errors."""
+"""``panto report``: the same numbers as ``panto simulate`` (one metrics module), comparisons, files, errors."""
 import json
-import subprocess
-import sys
 
 import numpy as np
 import pytest
 
-from panto_runs import offline_runs  # noqa: F401  (session fixture)
-from panto_sim import report
+from panto_msgs_py.recording import RunRecorder, read_run
+from panto_sim.metrics import compare_runs
+from panto_sim.workbench import cli
+from panto_sim.workbench.report import Run, analyse, json_clean
 
 
 def _main(capsys, *argv):
-    code = report.main([str(a) for a in argv])
+    code = cli.main(['report', *map(str, argv)])
     captured = capsys.readouterr()
     return code, captured.out, captured.err
 
 
-def test_statistics_equal_the_offline_run(offline_runs, tmp_path, capsys):
+def _assert_same_figures(reported, printed, where):
+    """Every quantity both print is equal to 1e-9 (relative), None where the other is None (NaN in JSON)."""
+    shared = set(reported) & set(printed)
+    assert {'std_N', 'std_N_window_range', 'control_force_rms_N', 'control_force_dominant_frequency_Hz',
+            'collector_acceleration_std_m_per_s2', 'estimator_rmse', 'actuator_switches'} <= shared, where
+    for key in shared:
+        a, b = reported[key], printed[key]
+        if isinstance(b, dict):
+            assert set(a) == set(b), (where, key)
+            for sub in b:
+                assert a[sub] == pytest.approx(b[sub], rel=1e-9, abs=1e-12), (where, key, sub)
+        elif b is None or a is None:
+            assert a is None and b is None, (where, key, a, b)
+        else:
+            assert a == pytest.approx(b, rel=1e-9, abs=1e-12), (where, key, a, b)
+
+
+def test_report_of_a_recording_equals_what_simulate_printed(tmp_path, tool):
+    """A controlled run with ``panto simulate --out x.mcap --json``, then ``panto report x.mcap --json``."""
+    out = tmp_path / 'x.mcap'
+    simulated = tool('panto', 'simulate', '--spans', '4', '--speed', '300', '--control', 'on', '--seed', '3',
+                     '--out', out, '--json', '--no-plot')
+    assert simulated.returncode == 0, simulated.stderr
+    printed = json.loads(simulated.stdout)
+    reported = tool('panto', 'report', out, '--json', '--no-figures', '--out-dir', tmp_path)
+    assert reported.returncode == 0, reported.stderr
+    entry = json.loads(reported.stdout)['runs'][0]
+    assert entry['role'] == 'active' and entry['analysis_section_m'] == printed['analysis_section_m']
+    _assert_same_figures(entry['statistics'], printed, 'simulate vs report')
+
+
+def test_comparison_equals_the_offline_runs(offline_runs, tmp_path, capsys):
     code, out, err = _main(capsys, offline_runs.passive_path, offline_runs.active_path, '--out-dir', tmp_path, '--json')
     assert code == 0, err
     data = json.loads(out)
     passive, active = data['runs']
     assert (passive['role'], active['role']) == ('passive', 'active')
-    for entry, result in ((passive, offline_runs.passive), (active, offline_runs.active)):
-        expected = result.statistics()
-        assert set(entry['statistics']) == set(expected)
-        for key, value in expected.items():
-            assert entry['statistics'][key] == pytest.approx(value, rel=1e-9, abs=1e-9), key
-        assert entry['steps'] == result.steps
-        assert entry['analysis_section_m'] == list(result.section_m)
-    # Reduction, control force, actions, estimator RMSE against the runner's arrays.
+    for entry, printed in ((passive, offline_runs.passive_statistics), (active, offline_runs.active_statistics)):
+        _assert_same_figures(entry['statistics'], json_clean(printed), entry['name'])
     comparison = data['comparisons'][0]
+    expected = compare_runs(offline_runs.passive_statistics, offline_runs.active_statistics)
+    for key, value in expected.items():
+        assert comparison[key] == pytest.approx(value, rel=1e-9), key
+    # independent of the metrics module: sigma reduction from the two sigmas, against the PASSIVE one
     p_std, a_std = offline_runs.passive.statistics()['std_N'], offline_runs.active.statistics()['std_N']
     assert comparison['contact_force_std_reduction_percent'] == pytest.approx(100 * (p_std - a_std) / p_std, rel=1e-9)
     assert comparison['contact_force_std_reduction_percent'] > 10.0
-    assert comparison['collector_acceleration_std_reduction_percent'] is not None
-    command = offline_runs.active.commanded_force_N
-    assert active['control_force']['rms_N'] == pytest.approx(np.sqrt(np.mean(command ** 2)), rel=1e-12)
-    assert 0.1 < active['control_force']['dominant_frequency_Hz'] < 30.0
-    assert passive['control_force']['rms_N'] == 0.0 and passive['control_force']['dominant_frequency_Hz'] is None
-    assert passive['actuator_actions'] == {'switches': 0, 'longest_interval_s': pytest.approx(1.852)}
-    truth = offline_runs.active.pantograph_displacement_m[:, 0]
-    estimate = offline_runs.active.estimated_state[:, 0]
-    assert active['estimator_rmse']['collector.position_m'] == pytest.approx(np.sqrt(np.mean((estimate - truth) ** 2)),
-                                                                             rel=1e-12)
-    assert len(active['estimator_rmse']) == 6 and passive['estimator_rmse'] is None
-    # Files.
+    # the control force RMS over the section, from the runner's arrays
+    series = offline_runs.active
+    inside = (series.position_m >= series.section_m[0]) & (series.position_m <= series.section_m[1])
+    assert active['statistics']['control_force_rms_N'] == pytest.approx(
+        np.sqrt(np.mean(series.commanded_force_N[inside] ** 2)), rel=1e-12)
+    assert passive['statistics']['control_force_rms_N'] == 0.0
+    assert passive['statistics']['control_force_dominant_frequency_Hz'] is None
+    assert passive['statistics']['actuator_switches'] == 0
+    # files
     assert [p.rsplit('_', 1)[-1] for p in data['figures']] == ['force.png', 'spectra.png', 'estimates.png']
     assert all((tmp_path / p.split('/')[-1]).stat().st_size > 10_000 for p in data['figures'])
     summary = (tmp_path / 'report_passive_vs_active.md').read_text()
@@ -60,7 +86,6 @@ def test_text_output_and_single_run(offline_runs, tmp_path, capsys):
 
 
 def test_role_from_command_rms_without_metadata(offline_runs, tmp_path):
-    from panto_msgs_py.recording import RunRecorder, read_run
     source = read_run(offline_runs.passive_path)
     bare = tmp_path / 'bare.mcap'
     with RunRecorder(bare) as recorder:          # the same messages, no panto_run metadata
@@ -71,15 +96,15 @@ def test_role_from_command_rms_without_metadata(offline_runs, tmp_path):
             recorder.write_joint_state('plant/support_uplift', t, source['plant/support_uplift']['names'],
                                        source['plant/support_uplift']['position'][k])
             recorder.write_wrench_z('controller/actuator_force', t, 0.0)
-    run = report.Run(bare)
+    run = Run(bare)
     assert run.is_passive and run.section_m == tuple(offline_runs.passive.section_m)
+    reported = analyse(run)['statistics']
     expected = offline_runs.passive.statistics()
-    for key, value in run.statistics().items():
-        assert value == pytest.approx(expected[key], rel=1e-9, abs=1e-9), key
+    for key, value in expected.items():
+        assert reported[key] == pytest.approx(value, rel=1e-9, abs=1e-9), key
 
 
-def test_bad_input_is_one_line_and_exit_2(offline_runs, tmp_path, capsys):
-    from panto_msgs_py.recording import RunRecorder
+def test_bad_input_is_one_line_and_exit_2(tmp_path, capsys):
     text = tmp_path / 'notes.mcap'
     text.write_text('not a recording\n')
     clock_only = tmp_path / 'clock_only.mcap'
@@ -95,17 +120,7 @@ def test_bad_input_is_one_line_and_exit_2(offline_runs, tmp_path, capsys):
         assert len(err.strip().splitlines()) == 1 and out == ''
 
 
-def test_module_entry_point_as_a_user_runs_it(offline_runs, tmp_path):
-    completed = subprocess.run([sys.executable, '-m', 'panto_sim.report', str(tmp_path / 'nothing.mcap')],
-                               capture_output=True, text=True, timeout=60)
-    assert completed.returncode == 2
-    assert completed.stderr.strip() == f'panto report: error: {tmp_path / "nothing.mcap"}: no such file'
-
-
-def test_panto_report_console_script_when_wired(offline_runs, tmp_path, tool):
-    from panto_sim import cli
-    if 'report' not in cli.make_parser().format_help():
-        pytest.skip('panto report is not wired into panto_sim.cli yet')
+def test_panto_report_console_script(offline_runs, tmp_path, tool):
     completed = tool('panto', 'report', offline_runs.passive_path, '--out-dir', tmp_path, '--json', '--no-figures')
     assert completed.returncode == 0, completed.stderr
     entry = json.loads(completed.stdout)['runs'][0]

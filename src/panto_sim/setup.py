@@ -28,7 +28,7 @@ setup(
             'panto-recorder = panto_sim.recorder_node:main',
             'replay = panto_sim.replay_node:main',
             'panto-replay = panto_sim.replay_node:main',
-            'panto = panto_sim.cli:main'
+            'panto = panto_sim.workbench.cli:main'
         ],
     },
 )

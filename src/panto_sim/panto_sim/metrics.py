@@ -59,12 +59,16 @@ def long_window(position_m, span_m):
 
 
 def span_windows(position_m, span_m, analysis_spans=DEFAULT_ANALYSIS_SPANS):
-    """Every window of ``analysis_spans`` whole spans inside :func:`long_window`, one span apart."""
+    """Every window of ``analysis_spans`` whole spans inside :func:`long_window`, one span apart.
+
+    The last position run lies up to one step short of the line's end, so a window may end up to
+    1 % of a span past :func:`long_window` (one step is 0.08-0.1 m at 280-360 km/h and 1 ms).
+    """
     start, end = long_window(position_m, span_m)
     first = math.ceil(start / span_m - 1e-9)
     windows = []
     k = first
-    while (k + analysis_spans) * span_m <= end + 1e-9:
+    while (k + analysis_spans) * span_m <= end + 0.01 * span_m:
         windows.append((k * span_m, (k + analysis_spans) * span_m))
         k += 1
     return windows

@@ -8,7 +8,7 @@
   ``config/stiffness/<line>.yaml`` when that file was fitted on the same line (same
   :func:`line_digest`), else fitted once per process and line;
 * :func:`scenario_gain`: the stock controller's gain for a scenario (``select_gain``, or an
-  explicit K), cached per design inputs (the synthesis is deterministic).
+  explicit K with the H-infinity norm it achieves as its gamma), cached per design inputs.
 """
 import dataclasses
 import functools
@@ -18,6 +18,8 @@ import json
 import numpy as np
 
 from panto_controller.control_law import Gain, select_gain
+from panto_controller.design import build_design_model
+from panto_controller.hinf_lmi import evaluate_gain
 from panto_controller.stiffness_fit import fit_gaussian_stiffness, load_stiffness_yaml
 from panto_msgs_py.config import config_dir
 from panto_msgs_py.errors import PantoInputError
@@ -101,6 +103,12 @@ def _synthesised(pantograph, k_bar, settings):
     return select_gain(settings, pantograph, catenary_stiffness_N_per_m=k_bar)
 
 
+@functools.lru_cache(maxsize=64)
+def _achieved_gamma(pantograph, k_bar, dx_max, K):
+    """||T_z1w||_inf of u = K x on the design model (Eq. 11): the gamma an explicit gain achieves."""
+    return float(evaluate_gain(build_design_model(pantograph, k_bar, dx_max), np.asarray(K)).hinf_norm)
+
+
 def scenario_gain(scenario, k_bar):
     """The gain the stock controller runs in ``scenario`` (None when control is off)."""
     if not scenario.control:
@@ -110,8 +118,9 @@ def scenario_gain(scenario, k_bar):
         if len(scenario.gain_K) != 2 * pantograph.mass_count:
             raise PantoInputError(f'gain_K has {len(scenario.gain_K)} gains; pantograph {pantograph.name} needs '
                                   f'{2 * pantograph.mass_count}')
-        return Gain(K=scenario.gain_K, gamma=float('nan'), u_max_N=scenario.controller_settings.u_max,
-                    source='gain_K')
+        return Gain(K=scenario.gain_K, gamma=_achieved_gamma(pantograph, k_bar, scenario.controller_settings.dx_max,
+                                                             scenario.gain_K),
+                    u_max_N=scenario.controller_settings.u_max, source='gain_K')
     if scenario.gain_file:
         return select_gain(scenario.controller_settings, pantograph, catenary_stiffness_N_per_m=k_bar,
                            gain_file=scenario.gain_file)

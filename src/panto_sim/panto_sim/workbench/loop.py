@@ -139,7 +139,7 @@ def run(scenario, *, progress=False, on_step=None, plant=None, mcap_writer=None)
         thresholds = scenario.thresholds_N or derive_run_thresholds(scenario, plant, k_bar, gain)
     loop = build_loop(scenario, plant, k_bar, gain, thresholds)
     writer = mcap_writer(plant, scenario, gain, k_bar, thresholds) if mcap_writer is not None else None
-    callbacks = [c for c in (on_step, writer.on_step if writer is not None else None) if c is not None]
+    callbacks = [c for c in (writer.on_step if writer is not None else None, on_step) if c is not None]
 
     def each_step(outputs, commanded, control_loop):
         for callback in callbacks:

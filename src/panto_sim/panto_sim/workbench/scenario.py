@@ -17,7 +17,6 @@ from panto_controller.control_law import ControllerSettings
 from panto_estimator.estimator import EstimatorSettings
 from panto_msgs_py.errors import PantoInputError, require_range
 from panto_msgs_py.param_schema import from_mapping, parameter_specs
-from panto_sim.actuator import ACTUATOR_KINDS
 from panto_sim.metrics import DEFAULT_ANALYSIS_SPANS
 from panto_sim.params import PlantScenario
 from panto_sim.sensors import SensorSettings
@@ -38,14 +37,15 @@ def parse_actuator(text):
             return 'lag', 0, require_range('actuator lag', float(value), 0.0, 10.0, low_open=True, unit='s')
     except ValueError:
         pass
-    raise PantoInputError(f'actuator={text!r} must be none, delay:STEPS or lag:SECONDS (e.g. lag:0.01); '
-                          f'kinds: {", ".join(ACTUATOR_KINDS)}')
+    raise PantoInputError(f'actuator={text!r} must be none, delay:STEPS or lag:SECONDS, e.g. lag:0.01')
 
 
 def _whole(name, value, low, high):
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not float(value).is_integer():
-        raise PantoInputError(f'{name}={value!r} must be a whole number in [{low}, {high}]')
-    return int(require_range(name, int(value), low, high))
+    upper = '2^63)' if high == 2 ** 63 - 1 else f'{high}]'
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not float(value).is_integer() \
+            or not low <= value <= high:
+        raise PantoInputError(f'{name}={value!r} must be a whole number in [{low}, {upper}')
+    return int(value)
 
 
 def _settings(cls, parameters):
@@ -120,7 +120,7 @@ class Scenario:
         object.__setattr__(self, 'control_period_steps', _whole('control_period_steps', self.control_period_steps,
                                                                 1, 1000))
         parse_actuator(self.actuator)
-        object.__setattr__(self, 'analysis_spans', _whole('analysis_spans', self.analysis_spans, 1, self.spans - 2))
+        object.__setattr__(self, 'analysis_spans', _whole('analysis_spans', self.analysis_spans, 1, self.spans))
         require_range('distance_m', self.distance_m, 0.0, 1e6, unit='m')
         require_range('duration_s', self.duration_s, 0.0, 1e6, unit='s')
         if self.gain_file and self.gain_K is not None:
@@ -148,6 +148,24 @@ class Scenario:
 
     def replace(self, **changes):
         return dataclasses.replace(self, **changes)
+
+    @classmethod
+    def from_dict(cls, data, where='scenario'):
+        """A scenario from a plain mapping (JSON / YAML: ``dataclasses.asdict`` of one, or a campaign's
+        keys): nested settings as mappings, tuples as lists; an unknown key is a one-line error."""
+        known = {field.name: field for field in dataclasses.fields(cls)}
+        values = {}
+        for key, value in dict(data).items():
+            if key not in known:
+                raise PantoInputError(f'{where}: unknown key {key!r}; allowed: {", ".join(known)}')
+            settings = {'sensor_settings': SensorSettings, 'estimator_settings': EstimatorSettings,
+                        'controller_settings': ControllerSettings}.get(key)
+            if settings is not None and isinstance(value, dict):
+                value = from_mapping(settings, value, where=f'{where}: {key}')
+            elif isinstance(value, list):
+                value = tuple(value)
+            values[key] = value
+        return cls(**values)
 
     @classmethod
     def from_node_parameters(cls, parameters):
