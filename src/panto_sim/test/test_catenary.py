@@ -145,7 +145,12 @@ def test_static_deflection_with_slack_droppers_satisfies_the_nonlinear_equilibri
     load = np.zeros(catenary.dof_count)
     load[dofs] = hermite_shape(xi, length) * 600.0
     u, slack = catenary.static_deflection(load)
-    assert slack.sum() >= 1
+    # The line is symmetric about mid-span, where the load sits on a dropper: the slack droppers are
+    # consecutive and placed symmetrically about 120 m (measured: the seven from 91 m to 149 m).
+    slack_x = catenary.mesh.node_x[catenary.mesh.dropper_nodes][slack]
+    assert np.array_equal(np.flatnonzero(slack), np.arange(np.flatnonzero(slack)[0], np.flatnonzero(slack)[-1] + 1))
+    assert slack.sum() % 2 == 1 and 120.0 in slack_x
+    np.testing.assert_allclose(np.sort(slack_x - 120.0), -np.sort(slack_x - 120.0)[::-1], atol=1e-9)
     tension = catenary.static.dropper_tension_N + beijing_tianjin.dropper_stiffness_N_per_m * (
         u[catenary.dropper_mw] - u[catenary.dropper_cw])
     assert np.all(tension[slack] < 0) and np.all(tension[~slack] >= 0)

@@ -1,6 +1,7 @@
 """The coupled plant against analytic solutions, conservation laws and its own refinements."""
 import numpy as np
 import pytest
+import scipy.optimize
 
 from panto_msgs_py.errors import PantoInputError
 from panto_sim import contact
@@ -132,9 +133,25 @@ def test_windowed_influence_columns_equal_full_solves(beijing_tianjin, dsa380):
     np.testing.assert_allclose(a.contact_force_N, b.contact_force_N, rtol=0, atol=1e-9)
 
 
+def _rigid_wire_loss_share(half_amplitude_m, mean_force_N, contact_stiffness_N_per_m):
+    """Share of time without contact for a collector on a straight path under y = h (1 - cos theta).
+
+    The collector sits d above the troughs; contact where y < d, i.e. |theta| < theta0 with
+    h (1 - cos theta0) = d. The mean force is k_c times the mean penetration,
+    (d theta0 - h (theta0 - sin theta0)) / pi, and equals the uplift (impulse balance).
+    """
+    def mean_penetration(d):
+        theta0 = np.arccos(1.0 - d / half_amplitude_m)
+        return (d * theta0 - half_amplitude_m * (theta0 - np.sin(theta0))) / np.pi
+    d = scipy.optimize.brentq(lambda d: mean_penetration(d) - mean_force_N / contact_stiffness_N_per_m,
+                              1e-9, 2.0 * half_amplitude_m)
+    return 1.0 - np.arccos(1.0 - d / half_amplitude_m) / np.pi
+
+
 def test_dropper_slackening_and_loss_of_contact_are_detected(beijing_tianjin, dsa380):
-    # A 30 mm, 3 m unevenness at 360 km/h throws the collector off the wire: the force is then
-    # exactly zero (unilateral contact), and droppers near the pantograph go slack.
+    # A 30 mm, 3 m unevenness (Eq. 26: y = 15 mm (1 - cos(2 pi x / 3 m))) at 360 km/h throws the
+    # collector off the wire: the force is then exactly zero (unilateral contact), and droppers near
+    # the pantograph go slack.
     plant = Plant(beijing_tianjin, dsa380, PlantScenario(speed_kmh=360.0, spans=4, unevenness_amplitude_m=0.03,
                                                          unevenness_wavelength_m=3.0))
     state = plant.initial_state()
@@ -144,7 +161,16 @@ def test_dropper_slackening_and_loss_of_contact_are_detected(beijing_tianjin, ds
         forces.append(outputs.contact_force_N)
         slack.append(outputs.slack_droppers)
     forces = np.array(forces)
-    assert np.mean(forces == 0.0) > 0.01
+    # How much contact is lost: at 33 Hz the wire's troughs pass faster than the 7.12 kg collector
+    # can follow (their acceleration 15 mm * (2 pi 33 Hz)^2 = 660 m/s^2; the force pulses move the
+    # collector by ~F / (m1 w^2) = 0.5 mm), so it runs nearly straight and touches near the troughs
+    # only: with k_c = 50 kN/m and mean force = uplift = 150.9 N that is 58.2 % without contact.
+    # The wire is not rigid (its point impedance 2 sqrt(T rho) w = 71 kN/m is of the order of k_c)
+    # and the span's sag shifts the troughs: 6 points of tolerance (measured 60.7 %). A profile off by
+    # a factor 2 in amplitude (A instead of A/2: model 67.6 %) measures 69.1 %; no unevenness 0 %.
+    expected = _rigid_wire_loss_share(0.015, plant.uplift_force_N, plant.kc)
+    assert expected == pytest.approx(0.582, abs=1e-3)
+    assert np.mean(forces == 0.0) == pytest.approx(expected, abs=0.06)
     assert forces.min() == 0.0 and np.all(forces >= 0.0)
     assert max(slack) >= 1
 
