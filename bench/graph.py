@@ -12,7 +12,7 @@ closed loop (run_closed_loop: plant step + sensors + filter + controller, no ROS
 ``--repeat N`` measures N times (ring, then graph) and adds the range of each column: on this busy
 2-core machine single runs vary by 10-20 %. ``--timing`` runs the graph with ``PANTO_TIMING=1``
 and prints each node's per-callback and per-publish wall/CPU time and its process CPU
-(panto_msgs_py.node_support.CallbackTimer); ``PANTO_PROFILE_DIR=D`` in the environment writes a
+(panto_msgs_py.profiling.CallbackTimer); ``PANTO_PROFILE_DIR=D`` in the environment writes a
 cProfile of each node's spin loop to ``D/<node>.prof``.
 
 What bounds it (2 vCPUs, EventsExecutor, 300 km/h, 1 ms step; docs in the report of this change):
@@ -39,11 +39,12 @@ def ring_member(index, loops, executor_kind):
     import rclpy
     from geometry_msgs.msg import WrenchStamped
 
-    from panto_msgs_py.node_support import make_executor
     from panto_msgs_py.qos import CONTROL_LOOP
+    from panto_msgs_py.ros_node import make_executor
+    from panto_msgs_py.ros_qos import qos_profile
     rclpy.init()
     node = rclpy.create_node(f'ring{index}')
-    qos = CONTROL_LOOP.to_rclpy()
+    qos = qos_profile(CONTROL_LOOP)
     pub = node.create_publisher(WrenchStamped, f'ring/r{(index + 1) % 4}', qos)
     times, state = [], {'sent': 0.0, 'n': 0}
 
@@ -122,7 +123,7 @@ def graph_run(executor_kind, distance, domain, timing=False):
 
 def offline_compute(distance):
     from panto_controller.hinf_lmi import design_controller
-    from panto_msgs_py.node_support import ScenarioParameters
+    from panto_msgs_py.scenario_params import ScenarioParameters
     from panto_sim.closed_loop import LoopSettings, default_catenary_stiffness, run_closed_loop
     scenario = ScenarioParameters(speed=300.0, spans=12)
     plant = scenario.build_plant()

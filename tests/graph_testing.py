@@ -5,8 +5,9 @@ import numpy as np
 import rclpy
 from rclpy.parameter import Parameter
 
-from panto_msgs_py import convert, topics
-from panto_msgs_py.node_support import make_executor, spin_until
+from panto_msgs_py import convert, stamps, topics
+from panto_msgs_py.ros_node import make_executor, spin_until
+from panto_msgs_py.ros_qos import qos_profile
 
 SCENARIO = {'line': 'beijing_tianjin', 'speed': 300.0, 'spans': 4, 'pantograph': 'dsa380', 'seed': 7}
 
@@ -26,12 +27,12 @@ class Observer:
         for name in self.data:
             spec = topics.TOPICS[name]
             self.node.create_subscription(spec.msg_class(), name, lambda msg, n=name: self._on(n, msg),
-                                          spec.qos_profile())
+                                          qos_profile(spec))
         spec = topics.TOPICS[topics.DIAGNOSTICS]
-        self.node.create_subscription(spec.msg_class(), topics.DIAGNOSTICS, self._on_diag, spec.qos_profile())
+        self.node.create_subscription(spec.msg_class(), topics.DIAGNOSTICS, self._on_diag, qos_profile(spec))
 
     def _on(self, name, msg):
-        t = convert.ns_from_stamp(msg.header.stamp)
+        t = stamps.ns_from_stamp(msg.header.stamp)
         if hasattr(msg, 'wrench'):
             value = msg.wrench.force.z
         elif len(msg.velocity):

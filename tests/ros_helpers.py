@@ -5,7 +5,9 @@ import time
 
 import numpy as np
 
-from panto_msgs_py import convert, topics as T
+from panto_msgs_py import ros_convert
+from panto_msgs_py import topics as T
+from panto_msgs_py.ros_qos import qos_profile
 
 LOOP_TOPICS = (T.CLOCK, T.PANTOGRAPH_STATE, T.CONTACT_FORCE, T.COLLECTOR_ACCELERATION, T.CONTACT_POINT,
                T.SUPPORT_UPLIFT, T.APPLIED_FORCE, T.DISPLACEMENT, T.ESTIMATOR_STATE, T.ACTUATOR_FORCE)
@@ -36,7 +38,7 @@ class StepPublisher:
 
     def __init__(self, node):
         self.node = node
-        self.pubs = {name: node.create_publisher(T.TOPICS[name].msg_class(), name, T.TOPICS[name].qos_profile())
+        self.pubs = {name: node.create_publisher(T.TOPICS[name].msg_class(), name, qos_profile(T.TOPICS[name]))
                      for name in LOOP_TOPICS + (T.CONTROLLER_GAIN,)}
         self.names = T.joint_names(3)
         self.supports = T.support_names(5)
@@ -45,22 +47,22 @@ class StepPublisher:
         return all(pub.get_subscription_count() > 0 for pub in self.pubs.values())
 
     def publish_gain(self, K=(1.0, 2.0, 3.0, 4.0, 5.0, 6.0), gamma=1.5):
-        self.pubs[T.CONTROLLER_GAIN].publish(convert.gain_msg(K, gamma))
+        self.pubs[T.CONTROLLER_GAIN].publish(ros_convert.gain_msg(K, gamma))
 
     def value(self, k):
         return 100.0 + np.sin(0.01 * k)
 
     def publish_step(self, k):
-        t = convert.stamp_from_ns(k * DT_NS)
+        t = ros_convert.stamp_from_ns(k * DT_NS)
         v = self.value(k)
         p = self.pubs
-        p[T.CLOCK].publish(convert.clock_msg(t))
-        p[T.PANTOGRAPH_STATE].publish(convert.joint_state_from_arrays(t, self.names, [v, 2 * v, 3 * v], [1, 2, 3]))
-        p[T.CONTACT_FORCE].publish(convert.wrench_z_msg(t, 'collector', v))
-        p[T.COLLECTOR_ACCELERATION].publish(convert.accel_z_msg(t, 'collector', -v))
-        p[T.CONTACT_POINT].publish(convert.point_msg(t, 'track', 0.1 * k, 0.0, 5.3))
-        p[T.SUPPORT_UPLIFT].publish(convert.joint_state_from_arrays(t, self.supports, np.full(5, 1e-3 * v)))
-        p[T.APPLIED_FORCE].publish(convert.wrench_z_msg(t, 'actuator', 0.5 * v))
-        p[T.DISPLACEMENT].publish(convert.joint_state_from_arrays(t, self.names, [v, v, v]))
-        p[T.ESTIMATOR_STATE].publish(convert.joint_state_from_arrays(t, self.names, [v, v, v], [0, 0, 0]))
-        p[T.ACTUATOR_FORCE].publish(convert.wrench_z_msg(t, 'actuator', 0.5 * v))
+        p[T.CLOCK].publish(ros_convert.clock_msg(t))
+        p[T.PANTOGRAPH_STATE].publish(ros_convert.joint_state_from_arrays(t, self.names, [v, 2 * v, 3 * v], [1, 2, 3]))
+        p[T.CONTACT_FORCE].publish(ros_convert.wrench_z_msg(t, 'collector', v))
+        p[T.COLLECTOR_ACCELERATION].publish(ros_convert.accel_z_msg(t, 'collector', -v))
+        p[T.CONTACT_POINT].publish(ros_convert.point_msg(t, 'track', 0.1 * k, 0.0, 5.3))
+        p[T.SUPPORT_UPLIFT].publish(ros_convert.joint_state_from_arrays(t, self.supports, np.full(5, 1e-3 * v)))
+        p[T.APPLIED_FORCE].publish(ros_convert.wrench_z_msg(t, 'actuator', 0.5 * v))
+        p[T.DISPLACEMENT].publish(ros_convert.joint_state_from_arrays(t, self.names, [v, v, v]))
+        p[T.ESTIMATOR_STATE].publish(ros_convert.joint_state_from_arrays(t, self.names, [v, v, v], [0, 0, 0]))
+        p[T.ACTUATOR_FORCE].publish(ros_convert.wrench_z_msg(t, 'actuator', 0.5 * v))

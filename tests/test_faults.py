@@ -6,15 +6,16 @@ import pytest
 import rclpy
 
 from graph_testing import SCENARIO, Graph, overrides
-from panto_msgs_py import convert, topics
-from panto_msgs_py.node_support import spin_until
+from panto_msgs_py import ros_convert, stamps, topics
+from panto_msgs_py.ros_node import spin_until
+from panto_msgs_py.ros_qos import qos_profile
 
 SHORT = dict(SCENARIO, distance_m=30.0)     # 360 steps
 
 
 def _publisher(graph, name):
     spec = topics.TOPICS[name]
-    return graph.observer.node.create_publisher(spec.msg_class(), name, spec.qos_profile())
+    return graph.observer.node.create_publisher(spec.msg_class(), name, qos_profile(spec))
 
 
 def test_malformed_inputs_are_dropped_and_counted():
@@ -27,12 +28,12 @@ def test_malformed_inputs_are_dropped_and_counted():
         bad_force = _publisher(graph, topics.ACTUATOR_FORCE)
         # let the first steps run, then inject at a stamp far in the future (never a valid answer)
         graph.spin(lambda: graph.plant.outputs.step >= 50, 30.0)
-        far = convert.stamp_from_ns(10 ** 12)
-        bad_state.publish(convert.joint_state_from_arrays(far, names[:2], [0.0, 0.0]))            # wrong size
-        bad_state.publish(convert.joint_state_from_arrays(far, names, [0.0, math.nan, 0.0]))      # non-finite
-        bad_y.publish(convert.joint_state_from_arrays(far, ['a', 'b', 'c'], [0.0, 0.0, 0.0]))     # wrong names
-        bad_estimate.publish(convert.joint_state_from_arrays(far, names, [0.0] * 3))              # no velocity
-        bad_force.publish(convert.wrench_z_msg(far, topics.ACTUATOR_FRAME, math.inf))             # not finite
+        far = ros_convert.stamp_from_ns(10 ** 12)
+        bad_state.publish(ros_convert.joint_state_from_arrays(far, names[:2], [0.0, 0.0]))            # wrong size
+        bad_state.publish(ros_convert.joint_state_from_arrays(far, names, [0.0, math.nan, 0.0]))      # non-finite
+        bad_y.publish(ros_convert.joint_state_from_arrays(far, ['a', 'b', 'c'], [0.0, 0.0, 0.0]))     # wrong names
+        bad_estimate.publish(ros_convert.joint_state_from_arrays(far, names, [0.0] * 3))              # no velocity
+        bad_force.publish(ros_convert.wrench_z_msg(far, topics.ACTUATOR_FRAME, math.inf))             # not finite
         assert graph.run(timeout_s=60.0)
         counts = lambda: graph.observer.diagnostics   # noqa: E731
         graph.spin(lambda: counts().get('estimator', {}).get('malformed_commands') == 1, 5.0)
@@ -55,12 +56,12 @@ class _FakeController:
         self.nan_step = nan_step
         spec = topics.TOPICS[topics.PANTOGRAPH_STATE]
         graph.observer.node.create_subscription(spec.msg_class(), topics.PANTOGRAPH_STATE, self._on,
-                                                spec.qos_profile())
+                                                qos_profile(spec))
 
     def _on(self, msg):
-        t_ns = convert.ns_from_stamp(msg.header.stamp)
+        t_ns = stamps.ns_from_stamp(msg.header.stamp)
         force = math.nan if t_ns == self.nan_step * 1_000_000 else 0.0
-        self.pub.publish(convert.wrench_z_msg(msg.header.stamp, topics.ACTUATOR_FRAME, force))
+        self.pub.publish(ros_convert.wrench_z_msg(msg.header.stamp, topics.ACTUATOR_FRAME, force))
 
 
 def test_plant_refuses_nonfinite_force_and_applies_fallback():

@@ -10,7 +10,7 @@ import pytest
 
 from graph_testing import SCENARIO, Graph
 from panto_msgs_py import topics
-from panto_msgs_py.node_support import ScenarioParameters
+from panto_msgs_py.scenario_params import ScenarioParameters
 from panto_sim.closed_loop import LoopSettings, default_catenary_stiffness, run_closed_loop
 
 

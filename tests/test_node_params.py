@@ -10,6 +10,7 @@ from panto_testing import REPO, VENV_BIN
 from panto_controller.controller_node import ControllerParameters
 from panto_estimator.estimator_node import EstimatorParameters
 from panto_msgs_py.config import load_yaml_mapping
+from panto_msgs_py.param_overrides import SCENARIO_PARAMETER_NAMES
 from panto_msgs_py.param_schema import from_mapping, load_parameters, parameter_specs, yaml_keys_match
 from panto_sim.plant_node import PlantParameters
 from panto_sim.sensor_node import SensorParameters
@@ -32,6 +33,7 @@ def test_sil_yaml_block_matches_schema_and_defaults(node):
 def test_wildcard_block_keys_are_scenario_parameters():
     wildcard = load_yaml_mapping(SIL)['/**']['ros__parameters']
     for key in set(wildcard) - {'use_sim_time'}:
+        assert key in SCENARIO_PARAMETER_NAMES, key      # what the wildcard rule allows any node to receive
         assert all(key in {s.name for s in parameter_specs(cls)} for cls in SCHEMAS.values()), key
 
 
@@ -89,8 +91,8 @@ def test_unknown_key_in_the_nodes_own_block_is_refused(script, tmp_path):
     node, key, meant = MISSPELLED[script]
     user = tmp_path / 'user.yaml'
     other = 'plant' if node != 'plant' else 'controller'
-    # another node's block (even a wrong one) and a /** key only another node declares pass (checked first)
-    user.write_text(f'/**:\n  ros__parameters:\n    force_timeout_s: 2.0\n'
+    # another node's block (even a wrong one) and a /** scenario key pass (checked first)
+    user.write_text(f'/**:\n  ros__parameters:\n    spans: 4\n'
                     f'{other}:\n  ros__parameters:\n    bogus: 8.0\n'
                     f'{node}:\n  ros__parameters:\n    {key}: 1.0\n')
     required = ['-p', f'recorder:output:={tmp_path / "x.mcap"}', '-p', f'replay:input:={tmp_path / "missing.mcap"}']
@@ -111,13 +113,16 @@ def test_wildcard_key_no_panto_node_declares_is_refused(args, where, tmp_path):
     result = _run('panto-sensors', '--params-file', str(SIL), *args)
     assert result.returncode == 2
     assert result.stderr.strip() == (f"sensors: error: unknown parameter 'sped' in {where.replace('WILD', str(wild))}, "
-                                     "which no panto node declares; did you mean 'speed'?")
+                                     "which is no scenario parameter and not declared by this node; "
+                                     "did you mean 'speed'?")
 
 
-def test_every_node_schema_is_known_to_the_wildcard_check():
-    from panto_msgs_py.node_support import panto_parameter_names
-    from panto_sim.recorder_node import RecorderParameters
-    from panto_sim.replay_node import ReplayParameters
-    names = panto_parameter_names()
-    for cls in list(SCHEMAS.values()) + [RecorderParameters, ReplayParameters]:
-        assert {spec.name for spec in parameter_specs(cls)} <= names, cls.__name__
+def test_wildcard_key_of_another_node_is_refused_by_the_contract_rule(tmp_path):
+    """The /** rule needs only the contract: a key another node declares is not a scenario parameter."""
+    wild = tmp_path / 'wild.yaml'
+    wild.write_text('/**:\n  ros__parameters:\n    force_timeout_s: 2.0\n')
+    assert 'force_timeout_s' not in SCENARIO_PARAMETER_NAMES
+    result = _run('panto-sensors', '--params-file', str(SIL), '--params-file', str(wild))
+    assert result.returncode == 2
+    assert result.stderr.strip() == (f"sensors: error: unknown parameter 'force_timeout_s' in {wild} (block /**), "
+                                     "which is no scenario parameter and not declared by this node")

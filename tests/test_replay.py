@@ -5,6 +5,7 @@ import numpy as np
 import pytest
 
 from panto_msgs_py import topics as T
+from panto_msgs_py.ros_qos import qos_profile
 from panto_msgs_py.recording import read_run
 from panto_runs import SEED, SPANS, SPEED_KMH, offline_runs  # noqa: F401  (session fixture)
 from ros_helpers import ros_context, spin_until
@@ -26,7 +27,7 @@ class Listener:
     def __init__(self, node, topic):
         spec = T.TOPICS[topic]
         self.rows = []
-        node.create_subscription(spec.msg_class(), topic, self._on, spec.qos_profile())
+        node.create_subscription(spec.msg_class(), topic, self._on, qos_profile(spec))
 
     def _on(self, msg):
         from panto_msgs_py.convert import arrays_from_joint_state
@@ -90,11 +91,11 @@ def test_rate_mode_keeps_the_recorded_timeline_and_clock(offline_runs, tmp_path)
         forces, clocks = [], []
         spec = T.TOPICS[T.CONTACT_FORCE]
         probe.create_subscription(spec.msg_class(), T.CONTACT_FORCE, lambda m: forces.append(m.wrench.force.z),
-                                  spec.qos_profile())
+                                  qos_profile(spec))
         spec = T.TOPICS[T.CLOCK]
         probe.create_subscription(spec.msg_class(), T.CLOCK, lambda m: clocks.append(m.clock.sec * 10 ** 9 +
                                                                                       m.clock.nanosec),
-                                  spec.qos_profile())
+                                  qos_profile(spec))
         executor = SingleThreadedExecutor(context=context)
         executor.add_node(replay)
         executor.add_node(probe)

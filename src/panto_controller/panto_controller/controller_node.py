@@ -19,10 +19,14 @@ import sys
 import numpy as np
 from rclpy.node import Node
 
-from panto_msgs_py import convert, topics, wire
 from panto_msgs_py.errors import PantoInputError
-from panto_msgs_py.node_support import (say, Diagnostics, ScenarioParameters, StampClock, check_dt_ns,
-                                        declare_node_parameters, default_use_sim_time, deserialize, run_node)
+from panto_msgs_py import cdr, convert, ros_convert, stamps, topics
+from panto_msgs_py.ros_clock import default_use_sim_time, StampClock
+from panto_msgs_py.ros_convert import deserialize
+from panto_msgs_py.ros_diagnostics import Diagnostics
+from panto_msgs_py.ros_node import declare_node_parameters, run_node, say
+from panto_msgs_py.ros_qos import qos_profile
+from panto_msgs_py.scenario_params import check_dt_ns, ScenarioParameters
 from panto_msgs_py.param_schema import param_field
 
 
@@ -84,9 +88,9 @@ def loop_gain(p, pantograph):
 
 
 class ControllerNode(Node):
-    def __init__(self, **node_options):
+    def __init__(self, argv=None, **node_options):
         super().__init__('controller', **node_options)
-        self.params = p = declare_node_parameters(self, ControllerParameters)
+        self.params = p = declare_node_parameters(self, ControllerParameters, argv)
         default_use_sim_time(self)
         from panto_sim.closed_loop import ControllerStage, LoopSettings
         self.dt_ns = check_dt_ns(p)
@@ -109,20 +113,20 @@ class ControllerNode(Node):
         self.commands = 0
         self.diag = Diagnostics(self, ('malformed_estimates', 'late_estimates', 'stale_commands', 'stale_episodes'))
         spec = topics.TOPICS[topics.ACTUATOR_FORCE]
-        self._pub = self.create_publisher(spec.msg_class(), topics.ACTUATOR_FORCE, spec.qos_profile())
-        self._u_codec = wire.WrenchZCodec(topics.ACTUATOR_FRAME)             # raw CDR in and out
-        self._x_codec = wire.JointStateCodec(self.names, velocity=True)
+        self._pub = self.create_publisher(spec.msg_class(), topics.ACTUATOR_FORCE, qos_profile(spec))
+        self._u_codec = cdr.WrenchZCodec(topics.ACTUATOR_FRAME)             # raw CDR in and out
+        self._x_codec = cdr.JointStateCodec(self.names, velocity=True)
         # its own /clock subscription (the watchdog) sets the node's clock: rclpy's second one would be waste
         self.sim_clock = StampClock(self)
         spec = topics.TOPICS[topics.CONTROLLER_GAIN]
-        self._gain_pub = self.create_publisher(spec.msg_class(), topics.CONTROLLER_GAIN, spec.qos_profile())
+        self._gain_pub = self.create_publisher(spec.msg_class(), topics.CONTROLLER_GAIN, qos_profile(spec))
         if self.K:
-            self._gain_pub.publish(convert.gain_msg(self.K, self.gamma))
+            self._gain_pub.publish(ros_convert.gain_msg(self.K, self.gamma))
             self.get_logger().info(f'gain K = {np.round(self.K, 3).tolist()}, gamma = {self.gamma:.4g}')
         spec = topics.TOPICS[topics.CLOCK]
-        self.create_subscription(spec.msg_class(), topics.CLOCK, self._on_clock, spec.qos_profile(), raw=True)
+        self.create_subscription(spec.msg_class(), topics.CLOCK, self._on_clock, qos_profile(spec), raw=True)
         spec = topics.TOPICS[topics.ESTIMATOR_STATE]
-        self.create_subscription(spec.msg_class(), topics.ESTIMATOR_STATE, self._on_estimate, spec.qos_profile(),
+        self.create_subscription(spec.msg_class(), topics.ESTIMATOR_STATE, self._on_estimate, qos_profile(spec),
                                  raw=True)
 
     def _answer(self, t_ns, force):
@@ -139,7 +143,7 @@ class ControllerNode(Node):
                 msg = deserialize(data, topics.ESTIMATOR_STATE)
                 reason = convert.check_joint_state(msg, topics.ESTIMATOR_STATE, expected_names=self.names,
                                                    require_velocity=True)
-                t_ns, position, velocity = convert.ns_from_stamp(msg.header.stamp), msg.position, msg.velocity
+                t_ns, position, velocity = stamps.ns_from_stamp(msg.header.stamp), msg.position, msg.velocity
             except Exception as error:        # noqa: BLE001
                 reason = f'{topics.ESTIMATOR_STATE}: {error}'
         if reason:
@@ -160,7 +164,7 @@ class ControllerNode(Node):
         self._answer(t_ns, self.stage.command(x_hat))
 
     def _on_clock(self, data):
-        t_ns = wire.ClockCodec.decode(data)
+        t_ns = cdr.ClockCodec.decode(data)
         if t_ns is None:
             try:
                 t_ns = convert.clock_ns(deserialize(data, topics.CLOCK))

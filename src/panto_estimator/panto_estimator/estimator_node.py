@@ -18,10 +18,13 @@ import time
 import numpy as np
 from rclpy.node import Node
 
-from panto_msgs_py import convert, topics, wire
-from panto_msgs_py.node_support import (say, Diagnostics, ScenarioParameters, StampClock, check_dt_ns,
-                                        declare_node_parameters, default_use_sim_time, deserialize, run_node,
-                                        steady_clock)
+from panto_msgs_py import cdr, convert, stamps, topics
+from panto_msgs_py.ros_clock import default_use_sim_time, StampClock, steady_clock
+from panto_msgs_py.ros_convert import deserialize
+from panto_msgs_py.ros_diagnostics import Diagnostics
+from panto_msgs_py.ros_node import declare_node_parameters, run_node, say
+from panto_msgs_py.ros_qos import qos_profile
+from panto_msgs_py.scenario_params import check_dt_ns, ScenarioParameters
 from panto_msgs_py.param_schema import param_field
 
 BUFFER_LIMIT = 1000
@@ -49,9 +52,9 @@ class EstimatorParameters(ScenarioParameters):
 
 
 class EstimatorNode(Node):
-    def __init__(self, **node_options):
+    def __init__(self, argv=None, **node_options):
         super().__init__('estimator', **node_options)
-        self.params = p = declare_node_parameters(self, EstimatorParameters)
+        self.params = p = declare_node_parameters(self, EstimatorParameters, argv)
         default_use_sim_time(self)
         from panto_sim.closed_loop import EstimatorStage, LoopSettings
         self.dt_ns = check_dt_ns(p)
@@ -75,17 +78,17 @@ class EstimatorNode(Node):
         self.diag = Diagnostics(self, ('malformed_measurements', 'malformed_commands', 'out_of_order_measurements',
                                        'missing_commands', 'buffer_overflows'))
         spec = topics.TOPICS[topics.ESTIMATOR_STATE]
-        self._pub = self.create_publisher(spec.msg_class(), topics.ESTIMATOR_STATE, spec.qos_profile())
+        self._pub = self.create_publisher(spec.msg_class(), topics.ESTIMATOR_STATE, qos_profile(spec))
         # raw CDR in and out (panto_msgs_py.wire); typed only for what the codecs do not take
-        self._y_codec = wire.JointStateCodec(self.names)
-        self._u_codec = wire.WrenchZCodec(topics.ACTUATOR_FRAME)
-        self._x_codec = wire.JointStateCodec(self.names, velocity=True)
+        self._y_codec = cdr.JointStateCodec(self.names)
+        self._u_codec = cdr.WrenchZCodec(topics.ACTUATOR_FRAME)
+        self._x_codec = cdr.JointStateCodec(self.names, velocity=True)
         self.sim_clock = StampClock(self)     # sim time from the inputs' stamps, not from /clock
         spec = topics.TOPICS[topics.DISPLACEMENT]
-        self.create_subscription(spec.msg_class(), topics.DISPLACEMENT, self._on_measurement, spec.qos_profile(),
+        self.create_subscription(spec.msg_class(), topics.DISPLACEMENT, self._on_measurement, qos_profile(spec),
                                  raw=True)
         spec = topics.TOPICS[topics.ACTUATOR_FORCE]
-        self.create_subscription(spec.msg_class(), topics.ACTUATOR_FORCE, self._on_command, spec.qos_profile(),
+        self.create_subscription(spec.msg_class(), topics.ACTUATOR_FORCE, self._on_command, qos_profile(spec),
                                  raw=True)
         self._timer = self.create_timer(0.02, self._process, clock=steady_clock())
 
@@ -97,7 +100,7 @@ class EstimatorNode(Node):
             try:
                 msg = deserialize(data, topics.DISPLACEMENT)
                 reason = convert.check_joint_state(msg, topics.DISPLACEMENT, expected_names=self.names)
-                t_ns, y = convert.ns_from_stamp(msg.header.stamp), np.asarray(msg.position, dtype=float)
+                t_ns, y = stamps.ns_from_stamp(msg.header.stamp), np.asarray(msg.position, dtype=float)
             except Exception as error:        # noqa: BLE001
                 reason = f'{topics.DISPLACEMENT}: {error}'
         if reason:

@@ -12,9 +12,10 @@ import time
 
 import numpy as np
 
-from panto_msgs_py import convert as C
+from panto_msgs_py import ros_convert, stamps
 from panto_msgs_py import topics
-from panto_msgs_py.recording import RunRecorder, read_run
+from panto_msgs_py.mcap_writer import RunRecorder
+from panto_msgs_py.recording import read_run
 
 
 def fast_path(path, steps):
@@ -23,7 +24,7 @@ def fast_path(path, steps):
     start = time.perf_counter()
     with RunRecorder(path) as recorder:
         for k in range(steps):
-            t = C.time_ns_from_step(k, 500_000)
+            t = stamps.time_ns_from_step(k, 500_000)
             recorder.write_clock(t)
             recorder.write_joint_state(topics.PANTOGRAPH_STATE, t, names, x, v)
             recorder.write_wrench_z(topics.CONTACT_FORCE, t, 120.0)
@@ -40,10 +41,10 @@ def fast_path(path, steps):
 
 def generic(path, steps, as_dict):
     names = topics.joint_names(3)
-    state = C.joint_state_from_arrays(C.stamp_from_ns(0), names, [0.1, 0.2, 0.3], [1.0, 2.0, 3.0])
-    force = C.wrench_z_msg(C.stamp_from_ns(0), 'collector', 120.0)
+    state = ros_convert.joint_state_from_arrays(ros_convert.stamp_from_ns(0), names, [0.1, 0.2, 0.3], [1.0, 2.0, 3.0])
+    force = ros_convert.wrench_z_msg(ros_convert.stamp_from_ns(0), 'collector', 120.0)
     if as_dict:
-        from panto_msgs_py.mcap_schemas import message_to_dict
+        from panto_msgs_py.mcap_dynamic import message_to_dict
         state, force = message_to_dict(state), message_to_dict(force)
     start = time.perf_counter()
     with RunRecorder(path) as recorder:

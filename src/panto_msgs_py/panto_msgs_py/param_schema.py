@@ -5,7 +5,7 @@ a field whose type is itself such a dataclass, declared with :func:`param_group`
 dotted group (``pantograph.name``). Supported types: ``float, int, bool, str`` and lists (or
 ``tuple[T, ...]``) of them; bounds and choices apply to every entry of a list.
 
-* :func:`declare_from_dataclass` declares every field on a node with a ``ParameterDescriptor``
+* :func:`panto_msgs_py.ros_params.declare_from_dataclass` declares every field on a node with a ``ParameterDescriptor``
   (FloatingPointRange / IntegerRange where bounded, so rclpy also refuses bad runtime sets), reads
   the values back, validates them (type, range, choices, finiteness) and builds the instance, whose
   ``__post_init__`` runs the cross-field rules. Every failure is one :class:`PantoInputError`
@@ -14,10 +14,8 @@ dotted group (``pantograph.name``). Supported types: ``float, int, bool, str`` a
   ``ros__parameters`` block with the same checks, for the offline runner and the tests.
 * :func:`yaml_keys_match` fails on a key that is not a declared field: rclpy ignores those
   silently, so a misspelled key would otherwise go unnoticed.
-* :func:`check_command_line_overrides` does the same for a node's own command line: every key of
-  a ``--params-file`` block (or ``-p node:name:=``) that names this node must be declared by it;
-  a ``/**`` key (or a plain ``-p name:=``) may be meant for another node, so it is refused only
-  when no panto node declares it.
+* :func:`panto_msgs_py.param_overrides.check_command_line_overrides` does the same for a node's
+  own command line (``--params-file`` blocks and ``-p``).
 
 ROS types are strict, and so is this module: a float parameter written ``7`` (an integer) is
 refused with the hint to write ``7.0``, both from YAML files and from ``-p name:=7``.
@@ -29,12 +27,12 @@ import math
 import re
 import typing
 
+from panto_msgs_py.config import load_yaml_mapping
 from panto_msgs_py.errors import PantoInputError
 
 _META_KEY = 'panto_param'
 _GROUP_KEY = 'panto_group'
-_ROS_BUILTIN_PARAMETERS = frozenset({'use_sim_time', 'start_type_description_service'})
-_INT64_MIN, _INT64_MAX = -2 ** 63, 2 ** 63 - 1
+ROS_BUILTIN_PARAMETERS = frozenset({'use_sim_time', 'start_type_description_service'})
 
 
 class _Required:
@@ -221,14 +219,14 @@ def check_value(spec, value):
     return spec.container(checked)
 
 
-def _build(cls, values, prefix_path=()):
+def build_instance(cls, values, prefix_path=()):
     """Instantiate ``cls`` from ``{path tuple: value}``; nested groups first. __post_init__ runs."""
     hints = typing.get_type_hints(cls)
     kwargs = {}
     for field in dataclasses.fields(cls):
         path = prefix_path + (field.name,)
         if _GROUP_KEY in field.metadata:
-            kwargs[field.name] = _build(hints[field.name], values, path)
+            kwargs[field.name] = build_instance(hints[field.name], values, path)
         elif path in values:
             kwargs[field.name] = values[path]
     return cls(**kwargs)
@@ -246,7 +244,7 @@ def flatten_mapping(mapping, prefix=''):
     return flat
 
 
-def _unknown_key_error(where, key, known, source=''):
+def unknown_key_error(where, key, known, source=''):
     close = difflib.get_close_matches(key, sorted(known), n=1)
     hint = f"; did you mean '{close[0]}'?" if close else ''
     source = f' in {source}' if source else ''
@@ -264,8 +262,8 @@ def from_mapping(cls, mapping, where=''):
     specs = parameter_specs(cls)
     by_name = {spec.name: spec for spec in specs}
     for key in flat:
-        if key not in by_name and key not in _ROS_BUILTIN_PARAMETERS and not key.startswith('qos_overrides.'):
-            raise _unknown_key_error(where, key, by_name)
+        if key not in by_name and key not in ROS_BUILTIN_PARAMETERS and not key.startswith('qos_overrides.'):
+            raise unknown_key_error(where, key, by_name)
     values = {}
     for spec in specs:
         if spec.name in flat:
@@ -277,7 +275,7 @@ def from_mapping(cls, mapping, where=''):
             raise PantoInputError(f'{where}{spec.name} is required ({spec.meta.description}) and has no value')
         else:
             values[spec.path] = spec.default
-    return _build(cls, values)
+    return build_instance(cls, values)
 
 
 def as_parameter_dict(instance):
@@ -325,7 +323,6 @@ def yaml_keys_match(cls, yaml_path, node_name):
     value of the right type within range; returns the sorted dotted keys found. The ``/**``
     block is not checked here: it applies to every node.
     """
-    from panto_msgs_py.config import load_yaml_mapping
     parameters = _node_block(load_yaml_mapping(yaml_path), yaml_path, node_name)
     from_mapping(cls, parameters, where=f'{yaml_path}: {node_name}')
     return sorted(flatten_mapping(parameters))
@@ -333,7 +330,6 @@ def yaml_keys_match(cls, yaml_path, node_name):
 
 def load_parameters(cls, yaml_path, node_name):
     """The instance a node named ``node_name`` would build from this params file (``/**`` then its block)."""
-    from panto_msgs_py.config import load_yaml_mapping
     data = load_yaml_mapping(yaml_path)
     known = {spec.name for spec in parameter_specs(cls)}
     merged = {}
@@ -341,185 +337,3 @@ def load_parameters(cls, yaml_path, node_name):
     merged.update({key: value for key, value in flatten_mapping(wildcard).items() if key in known})
     merged.update(flatten_mapping(_node_block(data, yaml_path, node_name)))
     return from_mapping(cls, merged, where=f'{yaml_path}: {node_name}')
-
-
-# ---------------------------------------------------------------------------------------- ROS
-
-def _descriptor(spec):
-    from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
-    meta = spec.meta
-    description = f'{meta.description} [{meta.unit}]' if meta.unit else meta.description
-    constraints = []
-    if meta.choices is not None:
-        constraints.append('one of: ' + ', '.join(map(str, meta.choices)))
-    if meta.low_open and meta.low is not None:
-        constraints.append(f'> {meta.low:g}')
-    if meta.high_open and meta.high is not None:
-        constraints.append(f'< {meta.high:g}')
-    if spec.kind.endswith('_array') and (meta.low is not None or meta.high is not None):
-        low = '-inf' if meta.low is None else f'{meta.low:g}'
-        high = 'inf' if meta.high is None else f'{meta.high:g}'
-        constraints.append(f'each entry in [{low}, {high}]' + (f' {meta.unit}' if meta.unit else ''))
-    descriptor = ParameterDescriptor(description=description, read_only=meta.read_only,
-                                     additional_constraints='; '.join(constraints))
-    if meta.low is not None or meta.high is not None:
-        if spec.kind == 'double':
-            descriptor.floating_point_range = [FloatingPointRange(
-                from_value=-math.inf if meta.low is None else float(meta.low),
-                to_value=math.inf if meta.high is None else float(meta.high), step=0.0)]
-        elif spec.kind == 'integer':
-            descriptor.integer_range = [IntegerRange(
-                from_value=_INT64_MIN if meta.low is None else math.ceil(meta.low),
-                to_value=_INT64_MAX if meta.high is None else math.floor(meta.high), step=0)]
-    return descriptor
-
-
-def _ros_type(kind):
-    from rclpy.parameter import Parameter
-    return getattr(Parameter.Type, kind.upper())
-
-
-def _one_line(error):
-    return ' '.join(str(error).split())
-
-
-def declare_from_dataclass(node, cls, prefix=''):
-    """Declare every field of ``cls`` on ``node`` (names ``<prefix><field>``), validate, return the instance.
-
-    Raises :class:`PantoInputError` with one line naming the parameter, the value and what is
-    allowed, whether rclpy refused the override at declaration (type, descriptor range) or panto's
-    checks did (open bounds, choices, finiteness, list entries, required values, ``__post_init__``).
-    """
-    from rclpy.exceptions import (InvalidParameterTypeException, InvalidParameterValueException,
-                                  ParameterUninitializedException)
-    specs = parameter_specs(cls)
-    overrides = getattr(node, '_parameter_overrides', {})   # rclpy keeps -p/--params-file values here
-    values = {}
-    for spec in specs:
-        name = f'{prefix}{spec.name}'
-        named = dataclasses.replace(spec, name=name)
-        declare_default = spec.default
-        if spec.required or (spec.kind.endswith('_array') and len(spec.default) == 0):
-            declare_default = _ros_type(spec.kind)   # an empty list has no ROS type of its own
-        elif spec.container is tuple:
-            declare_default = list(spec.default)
-        try:
-            node.declare_parameter(name, declare_default, _descriptor(spec))
-            value = node.get_parameter(name).value
-        except (InvalidParameterTypeException, InvalidParameterValueException) as error:
-            if name in overrides:
-                check_value(named, overrides[name].value)   # raises the one-line explanation
-            raise PantoInputError(f'{name}: {_one_line(error)}') from None
-        except ParameterUninitializedException:
-            value = None
-        if value is None:
-            if spec.required:
-                raise PantoInputError(f'{name} is required ({spec.meta.description}) and has no value: '
-                                      f'set it in the parameters file or with -p {node.get_name()}:{name}:=...')
-            value = spec.default
-        values[spec.path] = check_value(named, list(value) if isinstance(value, array.array) else value)
-    return _build(cls, values)
-
-
-# ------------------------------------------------------------------- command-line overrides
-
-_ROS_FLAGS_WITH_VALUE = frozenset({'-p', '--param', '-r', '--remap', '--params-file', '--log-level',
-                                   '--log-config-file', '--log-file-name', '-e', '--enclave'})
-
-
-def _is_builtin(name):
-    return name in _ROS_BUILTIN_PARAMETERS or name.startswith('qos_overrides.')
-
-
-def _yaml_blocks(data, path=()):
-    """``(node pattern, {dotted name: value})`` of each ``ros__parameters`` block of a params file.
-
-    As rcl reads it: the keys above ``ros__parameters`` join into the node name (``robot1: plant_b:``
-    is ``/robot1/plant_b``), so ``/**``, ``plant`` and ``/ns/plant`` are all patterns.
-    """
-    if not isinstance(data, dict):
-        return
-    for key, value in data.items():
-        if key == 'ros__parameters':
-            pattern = '/' + '/'.join(str(part).strip('/') for part in path)
-            yield pattern, flatten_mapping(value) if isinstance(value, dict) else {}
-        elif isinstance(value, dict):
-            yield from _yaml_blocks(value, path + (key,))
-
-
-def command_line_overrides(argv):
-    """The parameter overrides in the ``--ros-args`` of ``argv``, in order: ``[(where, pattern, names)]``.
-
-    ``--params-file PATH`` gives one entry per node block of the file (``where`` = ``PATH (block
-    /**)``); ``-p name:=v`` has the pattern ``/**`` (rcl applies it to every node) and
-    ``-p node:name:=v`` the node's. A file that does not parse is skipped: rcl has already read it.
-    """
-    import yaml
-    found = []
-    in_ros = False
-    tokens = list(argv or [])
-    i = 0
-    while i < len(tokens):
-        token = tokens[i]
-        if token == '--ros-args':
-            in_ros = True
-        elif token == '--':
-            in_ros = False
-        elif in_ros and token in _ROS_FLAGS_WITH_VALUE and i + 1 < len(tokens):
-            value = tokens[i + 1]
-            i += 1
-            if token == '--params-file':
-                try:
-                    with open(value, encoding='utf-8') as stream:
-                        data = yaml.safe_load(stream)
-                except (OSError, yaml.YAMLError):
-                    data = None
-                for pattern, names in _yaml_blocks(data):
-                    found.append((f'{value} (block {pattern})', pattern, sorted(names)))
-            elif token in ('-p', '--param') and ':=' in value:
-                target, _, _ = value.partition(':=')
-                node, _, name = target.rpartition(':')
-                pattern = '/' + node.strip('/') if node else '/**'
-                found.append((f'-p {value}', pattern, [name]))
-        i += 1
-    return found
-
-
-def node_pattern_matches(pattern, fully_qualified_name):
-    """Does an rcl node-name pattern (``/**``, ``/*/plant``, ``/ns/plant``) match ``/ns/plant``?"""
-    regex = ''
-    for token in pattern.strip('/').split('/'):
-        if token == '**':
-            regex += '(?:/[^/]+)*'
-        elif token == '*':
-            regex += '/[^/]+'
-        else:
-            regex += '/' + re.escape(token)
-    return re.fullmatch(regex or '/', fully_qualified_name) is not None
-
-
-def _names_a_node(pattern):
-    """A block for one node by name (``plant``, ``/**/plant``), not a wildcard for all (``/**``)."""
-    return pattern.rstrip('/').rsplit('/', 1)[-1] not in ('*', '**', '')
-
-
-def check_command_line_overrides(argv, fully_qualified_name, declared, known_anywhere):
-    """Refuse an override this node would silently ignore: raise one :class:`PantoInputError` line.
-
-    ``declared``: the names this node declared; ``known_anywhere``: a callable returning the names
-    any panto node declares (only called when a wildcard key is not ``declared`` here).
-    """
-    declared = set(declared)
-    anywhere = None
-    for where, pattern, names in command_line_overrides(argv):
-        if not node_pattern_matches(pattern, fully_qualified_name):
-            continue                       # another node's block: that node checks it
-        for name in names:
-            if name in declared or _is_builtin(name):
-                continue
-            if _names_a_node(pattern):
-                raise _unknown_key_error('', name, declared - _ROS_BUILTIN_PARAMETERS, where)
-            if anywhere is None:
-                anywhere = set(known_anywhere())
-            if name not in anywhere:
-                raise _unknown_key_error('', name, anywhere, f'{where}, which no panto node declares')

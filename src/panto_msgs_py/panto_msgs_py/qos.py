@@ -9,7 +9,7 @@ Three profiles cover every topic (shared/notes/ros2-tooling.md, sections 4-5):
 * ``CLOCK``: RELIABLE, KEEP_LAST 100, VOLATILE. rclpy's TimeSource subscribes BEST_EFFORT depth 1,
   which is compatible with a reliable publisher; a reliable recorder still gets every tick.
 
-:meth:`QosSpec.to_rclpy` builds the ``rclpy.qos.QoSProfile`` (importing rclpy only then);
+panto_msgs_py.ros_qos.qos_profile builds the ``rclpy.qos.QoSProfile``;
 :func:`offered_qos_profiles_yaml` gives the string rosbag2 (metadata version 9, Jazzy) stores in
 the MCAP channel metadata ``offered_qos_profiles``.
 """
@@ -41,17 +41,6 @@ class QosSpec:
                 raise ValueError(f'QosSpec.{field_name}={getattr(self, field_name)!r}: choose one of {", ".join(allowed)}')
         if not isinstance(self.depth, int) or self.depth < 1:
             raise ValueError(f'QosSpec.depth={self.depth!r} must be an integer >= 1')
-
-    def to_rclpy(self):
-        """Return the equivalent ``rclpy.qos.QoSProfile``."""
-        from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-        return QoSProfile(
-            history=HistoryPolicy.KEEP_LAST if self.history == 'keep_last' else HistoryPolicy.KEEP_ALL,
-            depth=self.depth,
-            reliability=(ReliabilityPolicy.RELIABLE if self.reliability == 'reliable'
-                         else ReliabilityPolicy.BEST_EFFORT),
-            durability=(DurabilityPolicy.TRANSIENT_LOCAL if self.durability == 'transient_local'
-                        else DurabilityPolicy.VOLATILE))
 
     def to_rosbag2_dict(self):
         """One entry of rosbag2's ``offered_qos_profiles`` list, in rosbag2_storage's key order."""

@@ -60,10 +60,6 @@ class TopicSpec:
         """The generated Python message class (imports the message package, not rclpy)."""
         return getattr(importlib.import_module(f'{self.package}.msg'), self.type_name)
 
-    def qos_profile(self):
-        """The ``rclpy.qos.QoSProfile`` for publishers and subscribers of this topic."""
-        return self.qos.to_rclpy()
-
     def resolved(self, namespace='/'):
         """The fully qualified name under ``namespace`` (what a recorder or Foxglove sees)."""
         return resolve_topic_name(self.name, namespace)

@@ -4,9 +4,11 @@ import dataclasses
 import pytest
 
 from panto_msgs_py.errors import PantoInputError
-from panto_msgs_py.param_schema import (REQUIRED, as_parameter_dict, declare_from_dataclass, from_mapping,
-                                        load_parameters, param_field, param_group, parameter_specs, updated,
-                                        yaml_keys_match)
+from panto_msgs_py.param_overrides import (SCENARIO_PARAMETER_NAMES, check_command_line_overrides,
+                                           command_line_overrides, node_pattern_matches)
+from panto_msgs_py.param_schema import (REQUIRED, as_parameter_dict, from_mapping, load_parameters, param_field,
+                                        param_group, parameter_specs, updated, yaml_keys_match)
+from panto_msgs_py.ros_params import declare_from_dataclass
 
 
 @dataclasses.dataclass(frozen=True)
@@ -183,7 +185,6 @@ def _demo_names():
 
 
 def test_command_line_overrides_read_files_and_p_flags_as_rcl_does(tmp_path):
-    from panto_msgs_py.param_schema import command_line_overrides, node_pattern_matches
     params = tmp_path / 'p.yaml'
     params.write_text('/**:\n  ros__parameters: {speed: 1.0}\n'
                       'robot1:\n  demo:\n    ros__parameters:\n      pantograph: {nmae: x}\n'
@@ -207,34 +208,42 @@ def test_command_line_overrides_read_files_and_p_flags_as_rcl_does(tmp_path):
     ('/**/demo:\n  ros__parameters:\n    pantograph: {nmae: x}\n', '/ns/demo',
      "unknown parameter 'pantograph.nmae' in {path} (block /**/demo); did you mean 'pantograph.name'?"),
     ('/**:\n  ros__parameters: {sped: 300.0}\n', '/demo',
-     "unknown parameter 'sped' in {path} (block /**), which no panto node declares; did you mean 'speed'?"),
+     "unknown parameter 'sped' in {path} (block /**), which is no scenario parameter and not declared by this "
+     "node; did you mean 'speed'?"),
 ])
 def test_unknown_override_is_refused_with_a_suggestion(tmp_path, text, node, line):
-    from panto_msgs_py.param_schema import check_command_line_overrides
     path = tmp_path / 'user.yaml'
     path.write_text(text)
     with pytest.raises(PantoInputError) as caught:
         check_command_line_overrides(['x', '--ros-args', '--params-file', str(path)], node, _demo_names(),
-                                     lambda: _demo_names() | {'noise'})
+                                     _demo_names() | {'noise'})
     assert str(caught.value) == line.format(path=path)
 
 
 def test_wildcard_keys_of_other_nodes_and_other_blocks_pass(tmp_path):
-    from panto_msgs_py.param_schema import check_command_line_overrides
     path = tmp_path / 'user.yaml'
     path.write_text('/**:\n  ros__parameters: {noise: 0.1, use_sim_time: true, qos_overrides./x.publisher.depth: 5}\n'
                     'sensors:\n  ros__parameters: {nosie: 0.1}\n')   # the sensors' own check refuses that one
-    asked = []
-
-    def anywhere():
-        asked.append(1)
-        return _demo_names() | {'noise'}
+    wildcard = _demo_names() | {'noise'}
     check_command_line_overrides(['x', '--ros-args', '--params-file', str(path), '-p', 'sensors:x:=1'], '/demo',
-                                 _demo_names(), anywhere)
-    assert asked == [1]                 # the other nodes' names are looked up once, only when needed
+                                 _demo_names(), wildcard)
     with pytest.raises(PantoInputError, match=r"unknown parameter 'nosie' in .* \(block /sensors\); did you mean "
                                               r"'noise'\?"):
-        check_command_line_overrides(['x', '--ros-args', '--params-file', str(path)], '/sensors', {'noise'}, anywhere)
-    with pytest.raises(PantoInputError, match=r"^unknown parameter 'sped' in -p sped:=1.0, which no panto node "
-                                              r"declares; did you mean 'speed'\?$"):
-        check_command_line_overrides(['x', '--ros-args', '-p', 'sped:=1.0'], '/demo', _demo_names(), anywhere)
+        check_command_line_overrides(['x', '--ros-args', '--params-file', str(path)], '/sensors', {'noise'}, wildcard)
+    with pytest.raises(PantoInputError, match=r"^unknown parameter 'sped' in -p sped:=1.0, which is no scenario "
+                                              r"parameter and not declared by this node; did you mean 'speed'\?$"):
+        check_command_line_overrides(['x', '--ros-args', '-p', 'sped:=1.0'], '/demo', _demo_names(), wildcard)
+
+
+def test_wildcard_rule_defaults_to_the_scenario_parameters(tmp_path):
+    """A /** key is fine when it is a ScenarioParameters field even if this node does not declare it."""
+    assert {'line', 'speed', 'spans', 'pantograph', 'seed', 'control', 'dt'} <= SCENARIO_PARAMETER_NAMES
+    assert 'noise' not in SCENARIO_PARAMETER_NAMES
+    path = tmp_path / 'wild.yaml'
+    path.write_text('/**:\n  ros__parameters: {speed: 300.0, spans: 4}\n')
+    check_command_line_overrides(['x', '--ros-args', '--params-file', str(path)], '/replay', {'input'})
+    path.write_text('/**:\n  ros__parameters: {noise: 0.1}\n')
+    with pytest.raises(PantoInputError, match=r"^unknown parameter 'noise' in .*\(block /\*\*\), which is no "
+                                              r"scenario parameter and not declared by this node"):
+        check_command_line_overrides(['x', '--ros-args', '--params-file', str(path)], '/replay', {'input'})
+    check_command_line_overrides(['x', '--ros-args', '--params-file', str(path)], '/sensors', {'noise'})

@@ -12,9 +12,11 @@ import numpy as np
 import pytest
 from mcap.reader import make_reader
 
-from panto_msgs_py import convert as C
-from panto_msgs_py import mcap_schemas, recording, topics
-from panto_msgs_py.recording import RunRecorder, read_metadata, read_run
+from panto_msgs_py import cdr, mcap_writer, msgdefs, recording, ros_convert, run_metadata, stamps, topics
+from panto_msgs_py.mcap_dynamic import dynamic_encoder
+from panto_msgs_py.mcap_writer import RunRecorder
+from panto_msgs_py.recording import read_metadata, read_run
+from panto_msgs_py.ros_qos import qos_profile
 from panto_msgs_py.topics import TOPICS
 
 NAMES = topics.joint_names(3)
@@ -35,7 +37,7 @@ def write_steps(recorder, steps):
     """The offline runner's pattern: every topic once per step, gain and diagnostics once."""
     recorder.write_gain(0, np.arange(1.0, 7.0), 1.25)
     for k in range(steps):
-        t = C.time_ns_from_step(k, DT_NS)
+        t = stamps.time_ns_from_step(k, DT_NS)
         s = step_values(k)
         recorder.write_clock(t)
         recorder.write_joint_state(topics.PANTOGRAPH_STATE, t, NAMES, s['x'], s['v'])
@@ -47,15 +49,15 @@ def write_steps(recorder, steps):
         recorder.write_joint_state(topics.DISPLACEMENT, t, NAMES, s['x'])
         recorder.write_joint_state(topics.ESTIMATOR_STATE, t, NAMES, s['estimate'], s['v'])
         recorder.write_wrench_z(topics.ACTUATOR_FORCE, t, s['command'])
-    last = C.time_ns_from_step(steps - 1, DT_NS)
-    recorder.write(topics.DIAGNOSTICS, C.diagnostic_counts_msg(C.stamp_from_ns(last), 'estimator', {'dropped': 2}), last)
+    last = stamps.time_ns_from_step(steps - 1, DT_NS)
+    recorder.write(topics.DIAGNOSTICS, ros_convert.diagnostic_counts_msg(ros_convert.stamp_from_ns(last), 'estimator', {'dropped': 2}), last)
 
 
 @pytest.fixture(scope='module')
 def run_file(tmp_path_factory):
     path = tmp_path_factory.mktemp('run') / 'run.mcap'
-    meta = recording.run_metadata(seed=7, line='beijing_tianjin', speed_kmh=300.0, pantograph='dsa380',
-                                  gain=np.arange(1.0, 7.0), gamma=1.25, mode='offline',
+    meta = run_metadata.build_run_metadata(seed=7, line='beijing_tianjin', speed_kmh=300.0, pantograph='dsa380',
+                                           K=np.arange(1.0, 7.0), gamma=1.25, mode='offline',
                                   parameters={'speed': 300.0, 'seed': 7})
     with RunRecorder(path, meta) as recorder:
         recorder.add_parameters({'speed': 300.0, 'seed': 7, 'pantograph': {'name': 'dsa380'}})
@@ -121,7 +123,7 @@ def test_file_follows_the_ros2_profile(run_file):
             schema = summary.schemas[channel.schema_id]
             spec = TOPICS[channel.topic] if channel.topic in TOPICS else TOPICS[channel.topic[1:]]
             assert (schema.name, schema.encoding, channel.message_encoding) == (spec.msg_type, 'ros2msg', 'cdr')
-            assert schema.data.decode() == mcap_schemas.message_definition(spec.msg_type)
+            assert schema.data.decode() == msgdefs.message_definition(spec.msg_type)
             assert channel.metadata['topic_type_hash'] == typestore.hash_rihs01(spec.msg_type)
             [qos] = parse_qos(channel.metadata['offered_qos_profiles'])
             assert qos.depth == spec.qos.depth
@@ -157,28 +159,27 @@ def test_independent_reader_rosbags(run_file):
 
 
 def _mcap_ros2_encoder(msg_type):
-    from mcap_ros2._dynamic import serialize_dynamic
-    return serialize_dynamic(msg_type, mcap_schemas.message_definition(msg_type))[msg_type]
+    return dynamic_encoder(msg_type)      # mcap_ros2's own encoder: the reference for panto's fast CDR
 
 
 @pytest.mark.parametrize('fast, message, msg_type', [
-    (lambda: mcap_schemas.encode_joint_state(1_500_000_001, tuple(NAMES), [0.1, 0.2, 0.3], [1.0, 2.0, 3.0]),
-     lambda: C.joint_state_from_arrays(C.stamp_from_ns(1_500_000_001), NAMES, [0.1, 0.2, 0.3], [1.0, 2.0, 3.0]),
+    (lambda: cdr.encode_joint_state(1_500_000_001, tuple(NAMES), [0.1, 0.2, 0.3], [1.0, 2.0, 3.0]),
+     lambda: ros_convert.joint_state_from_arrays(ros_convert.stamp_from_ns(1_500_000_001), NAMES, [0.1, 0.2, 0.3], [1.0, 2.0, 3.0]),
      'sensor_msgs/msg/JointState'),
-    (lambda: mcap_schemas.encode_joint_state(5, ('support_0',), [0.5], frame_id='ab'),
-     lambda: C.joint_state_from_arrays(C.stamp_from_ns(5), ['support_0'], [0.5]).__class__(
-         header=C.header(C.stamp_from_ns(5), 'ab'), name=['support_0'], position=[0.5]),
+    (lambda: cdr.encode_joint_state(5, ('support_0',), [0.5], frame_id='ab'),
+     lambda: ros_convert.joint_state_from_arrays(ros_convert.stamp_from_ns(5), ['support_0'], [0.5]).__class__(
+         header=ros_convert.header(ros_convert.stamp_from_ns(5), 'ab'), name=['support_0'], position=[0.5]),
      'sensor_msgs/msg/JointState'),
-    (lambda: mcap_schemas.encode_wrench_stamped(-7, 'collector', (0.0, 0.0, 99.5)),
-     lambda: C.wrench_z_msg(C.stamp_from_ns(-7), 'collector', 99.5), 'geometry_msgs/msg/WrenchStamped'),
-    (lambda: mcap_schemas.encode_accel_stamped(7, 'collector', (0.0, 0.0, -1.5)),
-     lambda: C.accel_z_msg(C.stamp_from_ns(7), 'collector', -1.5), 'geometry_msgs/msg/AccelStamped'),
-    (lambda: mcap_schemas.encode_point_stamped(7, 'track', (1.0, 0.0, 5.3)),
-     lambda: C.point_msg(C.stamp_from_ns(7), 'track', 1.0, 0.0, 5.3), 'geometry_msgs/msg/PointStamped'),
-    (lambda: mcap_schemas.encode_clock(3_000_000_007), lambda: C.clock_msg(C.stamp_from_ns(3_000_000_007)),
+    (lambda: cdr.encode_wrench_stamped(-7, 'collector', (0.0, 0.0, 99.5)),
+     lambda: ros_convert.wrench_z_msg(ros_convert.stamp_from_ns(-7), 'collector', 99.5), 'geometry_msgs/msg/WrenchStamped'),
+    (lambda: cdr.encode_accel_stamped(7, 'collector', (0.0, 0.0, -1.5)),
+     lambda: ros_convert.accel_z_msg(ros_convert.stamp_from_ns(7), 'collector', -1.5), 'geometry_msgs/msg/AccelStamped'),
+    (lambda: cdr.encode_point_stamped(7, 'track', (1.0, 0.0, 5.3)),
+     lambda: ros_convert.point_msg(ros_convert.stamp_from_ns(7), 'track', 1.0, 0.0, 5.3), 'geometry_msgs/msg/PointStamped'),
+    (lambda: cdr.encode_clock(3_000_000_007), lambda: ros_convert.clock_msg(ros_convert.stamp_from_ns(3_000_000_007)),
      'rosgraph_msgs/msg/Clock'),
-    (lambda: mcap_schemas.encode_float64_multi_array([('K[2],gamma', 3, 3)], [1.0, 2.0, 0.5]),
-     lambda: C.gain_msg([1.0, 2.0], 0.5), 'std_msgs/msg/Float64MultiArray'),
+    (lambda: cdr.encode_float64_multi_array([('K[2],gamma', 3, 3)], [1.0, 2.0, 0.5]),
+     lambda: ros_convert.gain_msg([1.0, 2.0], 0.5), 'std_msgs/msg/Float64MultiArray'),
 ])
 def test_fast_encoders_match_mcap_ros2(fast, message, msg_type):
     assert fast() == _mcap_ros2_encoder(msg_type)(message())
@@ -188,12 +189,12 @@ def test_generic_write_of_objects_and_dicts_equals_fast_path(tmp_path):
     path = tmp_path / 'generic.mcap'
     with RunRecorder(path) as recorder:
         recorder.write_joint_state(topics.PANTOGRAPH_STATE, 10, NAMES, [1.0, 2.0, 3.0], [4.0, 5.0, 6.0])
-        recorder.write(topics.PANTOGRAPH_STATE, C.joint_state_from_arrays(
-            C.stamp_from_ns(10), NAMES, [1.0, 2.0, 3.0], [4.0, 5.0, 6.0]), 10)
+        recorder.write(topics.PANTOGRAPH_STATE, ros_convert.joint_state_from_arrays(
+            ros_convert.stamp_from_ns(10), NAMES, [1.0, 2.0, 3.0], [4.0, 5.0, 6.0]), 10)
         recorder.write(topics.PANTOGRAPH_STATE, {
             'header': {'stamp': {'sec': 0, 'nanosec': 10}, 'frame_id': ''}, 'name': NAMES,
             'position': [1.0, 2.0, 3.0], 'velocity': [4.0, 5.0, 6.0], 'effort': []}, 10)
-        recorder.write(topics.PANTOGRAPH_STATE, mcap_schemas.encode_joint_state(
+        recorder.write(topics.PANTOGRAPH_STATE, cdr.encode_joint_state(
             10, tuple(NAMES), [1.0, 2.0, 3.0], [4.0, 5.0, 6.0]), 10)
     with open(path, 'rb') as stream:
         payloads = [message.data for _, _, message in make_reader(stream).iter_messages()]
@@ -203,13 +204,13 @@ def test_generic_write_of_objects_and_dicts_equals_fast_path(tmp_path):
 def test_unknown_topic_needs_add_channel(tmp_path):
     with RunRecorder(tmp_path / 'x.mcap', namespace='/train1') as recorder:
         with pytest.raises(KeyError, match='add_channel'):
-            recorder.write_cdr('extra/force', mcap_schemas.encode_clock(0), 0)
+            recorder.write_cdr('extra/force', cdr.encode_clock(0), 0)
         recorder.add_channel('extra/tick', 'rosgraph_msgs/msg/Clock')
-        recorder.write_cdr('extra/tick', mcap_schemas.encode_clock(5), 5)
+        recorder.write_cdr('extra/tick', cdr.encode_clock(5), 5)
         recorder.write_clock(5)
     run = read_run(tmp_path / 'x.mcap')
     assert set(run) == {'/train1/extra/tick', '/clock'}
-    with pytest.raises(recording.RecorderClosed):
+    with pytest.raises(mcap_writer.RecorderClosed):
         recorder.write_clock(6)
 
 
@@ -260,7 +261,7 @@ def test_metadata_and_parameters_round_trip(run_file):
     assert records['panto_run'] == meta
     assert meta['seed'] == '7' and meta['controller_gamma'] == '1.25'
     assert meta['controller_gain'] == '[1.0, 2.0, 3.0, 4.0, 5.0, 6.0]'
-    assert meta['parameter_digest'] == recording.parameter_digest({'seed': 7, 'speed': 300.0})
+    assert meta['parameter_digest'] == run_metadata.parameter_digest({'seed': 7, 'speed': 300.0})
     assert 'panto_msgs_py' in meta['package_versions']
     assert recording.read_parameters(path) == {'speed': 300.0, 'seed': 7, 'pantograph': {'name': 'dsa380'}}
     assert read_run(path).metadata == records
@@ -269,19 +270,19 @@ def test_metadata_and_parameters_round_trip(run_file):
 def test_parameter_digest_is_canonical_and_stable():
     params = {'speed': 300.0, 'pantograph': {'masses_kg': [7.12, 6.0, 5.8], 'name': 'dsa380'}, 'seed': 7}
     text = '{"pantograph":{"masses_kg":[7.12,6.0,5.8],"name":"dsa380"},"seed":7,"speed":300.0}'
-    assert recording.canonical_json(params) == text
-    assert recording.parameter_digest(params) == hashlib.sha256(text.encode()).hexdigest()
+    assert run_metadata.canonical_json(params) == text
+    assert run_metadata.parameter_digest(params) == hashlib.sha256(text.encode()).hexdigest()
     reordered = {'seed': np.int64(7), 'pantograph': {'name': 'dsa380', 'masses_kg': np.array([7.12, 6.0, 5.8])},
                  'speed': np.float64(300.0)}
-    assert recording.parameter_digest(reordered) == recording.parameter_digest(params)
-    assert recording.parameter_digest({**params, 'speed': 300.0000001}) != recording.parameter_digest(params)
+    assert run_metadata.parameter_digest(reordered) == run_metadata.parameter_digest(params)
+    assert run_metadata.parameter_digest({**params, 'speed': 300.0000001}) != run_metadata.parameter_digest(params)
     with pytest.raises(ValueError):
-        recording.parameter_digest({'x': float('nan')})
+        run_metadata.parameter_digest({'x': float('nan')})
 
 
 _CHILD = textwrap.dedent('''
     import sys, time
-    from panto_msgs_py.recording import RunRecorder, install_finalizer
+    from panto_msgs_py.mcap_writer import RunRecorder
     path, mode = sys.argv[1], sys.argv[2]
     if mode != 'plain':
         import rclpy
@@ -289,7 +290,11 @@ _CHILD = textwrap.dedent('''
     if mode == 'ros_init_first':
         rclpy.init()
     recorder = RunRecorder(path, {'seed': '1'}, chunk_size=4096)
-    install_finalizer(recorder)
+    if mode == 'plain':
+        recorder.close_on_signals()
+    else:
+        from panto_msgs_py.ros_signals import close_recorder_on_signals
+        close_recorder_on_signals(recorder)
     if mode == 'ros_init_last':
         rclpy.init()
     if mode != 'plain':
@@ -353,23 +358,23 @@ def test_live_raw_bytes_and_type_hashes_match(make_node, ros_context):
     from rclpy.executors import SingleThreadedExecutor
     node = make_node('wire')
     cases = [
-        (topics.PANTOGRAPH_STATE, C.joint_state_from_arrays(C.stamp_from_ns(1_000_000_123), NAMES, [0.1, 0.2, 0.3],
+        (topics.PANTOGRAPH_STATE, ros_convert.joint_state_from_arrays(ros_convert.stamp_from_ns(1_000_000_123), NAMES, [0.1, 0.2, 0.3],
                                                             [1.0, 2.0, 3.0]),
-         mcap_schemas.encode_joint_state(1_000_000_123, tuple(NAMES), [0.1, 0.2, 0.3], [1.0, 2.0, 3.0])),
-        (topics.DISPLACEMENT, C.joint_state_from_arrays(C.stamp_from_ns(5), NAMES, [0.1, 0.2, 0.3]),
-         mcap_schemas.encode_joint_state(5, tuple(NAMES), [0.1, 0.2, 0.3])),
-        (topics.CONTACT_FORCE, C.wrench_z_msg(C.stamp_from_ns(9), 'collector', 120.5),
-         mcap_schemas.encode_wrench_stamped(9, 'collector', (0.0, 0.0, 120.5))),
-        (topics.CONTROLLER_GAIN, C.gain_msg([1.0, 2.0, 3.0], 0.75),
-         mcap_schemas.encode_float64_multi_array([('K[3],gamma', 4, 4)], [1.0, 2.0, 3.0, 0.75])),
+         cdr.encode_joint_state(1_000_000_123, tuple(NAMES), [0.1, 0.2, 0.3], [1.0, 2.0, 3.0])),
+        (topics.DISPLACEMENT, ros_convert.joint_state_from_arrays(ros_convert.stamp_from_ns(5), NAMES, [0.1, 0.2, 0.3]),
+         cdr.encode_joint_state(5, tuple(NAMES), [0.1, 0.2, 0.3])),
+        (topics.CONTACT_FORCE, ros_convert.wrench_z_msg(ros_convert.stamp_from_ns(9), 'collector', 120.5),
+         cdr.encode_wrench_stamped(9, 'collector', (0.0, 0.0, 120.5))),
+        (topics.CONTROLLER_GAIN, ros_convert.gain_msg([1.0, 2.0, 3.0], 0.75),
+         cdr.encode_float64_multi_array([('K[3],gamma', 4, 4)], [1.0, 2.0, 3.0, 0.75])),
     ]
     received = {}
     publishers = []
     for name, message, _ in cases:
         spec = TOPICS[name]
-        publishers.append(node.create_publisher(spec.msg_class(), name, spec.qos_profile()))
+        publishers.append(node.create_publisher(spec.msg_class(), name, qos_profile(spec)))
         node.create_subscription(spec.msg_class(), name, lambda data, name=name: received.setdefault(name, data),
-                                 spec.qos_profile(), raw=True)
+                                 qos_profile(spec), raw=True)
     executor = SingleThreadedExecutor(context=ros_context)
     executor.add_node(node)
     deadline = time.monotonic() + 10
@@ -383,5 +388,5 @@ def test_live_raw_bytes_and_type_hashes_match(make_node, ros_context):
     for name, message, expected in cases:
         assert received[name] == expected, name
         [info] = node.get_publishers_info_by_topic('/' + name)
-        assert str(info.topic_type_hash) == mcap_schemas.type_hash(TOPICS[name].msg_type)
-    assert mcap_schemas.leading_stamp_ns(received[topics.PANTOGRAPH_STATE]) == 1_000_000_123
+        assert str(info.topic_type_hash) == msgdefs.type_hash(TOPICS[name].msg_type)
+    assert cdr.leading_stamp_ns(received[topics.PANTOGRAPH_STATE]) == 1_000_000_123

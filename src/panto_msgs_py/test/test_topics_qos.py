@@ -2,6 +2,7 @@
 import pytest
 
 from panto_msgs_py import qos, topics
+from panto_msgs_py.ros_qos import qos_profile
 from panto_msgs_py.topics import TOPICS
 
 
@@ -56,11 +57,11 @@ def test_qos_policies():
 
 def test_qos_to_rclpy():
     rclpy_qos = pytest.importorskip('rclpy.qos')
-    profile = TOPICS['controller/gain'].qos_profile()
+    profile = qos_profile(TOPICS['controller/gain'])
     assert profile.durability == rclpy_qos.DurabilityPolicy.TRANSIENT_LOCAL
     assert profile.reliability == rclpy_qos.ReliabilityPolicy.RELIABLE
     assert profile.history == rclpy_qos.HistoryPolicy.KEEP_LAST and profile.depth == 1
-    loop = TOPICS['plant/contact_force'].qos_profile()
+    loop = qos_profile(TOPICS['plant/contact_force'])
     assert loop.durability == rclpy_qos.DurabilityPolicy.VOLATILE and loop.depth == 100
 
 
@@ -95,9 +96,16 @@ def test_resolve_names():
 
 
 def test_core_modules_import_without_rclpy():
+    """Rule 7: every contract module but ros_*.py imports without rclpy or a ROS message package."""
+    import pathlib
     import subprocess
     import sys
-    code = ('import sys; import panto_msgs_py, panto_msgs_py.topics, panto_msgs_py.qos, panto_msgs_py.convert, '
-            'panto_msgs_py.param_schema, panto_msgs_py.recording, panto_msgs_py.mcap_schemas; '
-            'assert "rclpy" not in sys.modules, sorted(m for m in sys.modules if m.startswith("rclpy"))')
+    package = pathlib.Path(__file__).resolve().parents[1] / 'panto_msgs_py'
+    modules = sorted(f'panto_msgs_py.{path.stem}' for path in package.glob('*.py')
+                     if not path.stem.startswith('ros_') and path.stem != '__init__')
+    assert 'panto_msgs_py.cdr' in modules and 'panto_msgs_py.scenario_params' in modules
+    ros = ('rclpy', 'std_msgs', 'sensor_msgs', 'geometry_msgs', 'rosgraph_msgs', 'diagnostic_msgs',
+           'builtin_interfaces', 'rcl_interfaces', 'rosidl_runtime_py')
+    code = (f'import sys, importlib; [importlib.import_module(m) for m in {modules!r}]; '
+            f'bad = sorted(m for m in sys.modules if m.split(".")[0] in {ros!r}); assert not bad, bad')
     subprocess.run([sys.executable, '-c', code], check=True)

@@ -6,13 +6,13 @@ import struct
 import numpy as np
 import pytest
 
-from panto_msgs_py import convert as C
-from panto_msgs_py import mcap_schemas as M
+from panto_msgs_py import ros_convert, stamps
+from panto_msgs_py import cdr as M
 from panto_msgs_py.topics import ACTUATOR_FRAME, joint_names
-from panto_msgs_py.wire import ClockCodec, JointStateCodec, WrenchZCodec
+from panto_msgs_py.cdr import ClockCodec, JointStateCodec, WrenchZCodec
 
 NAMES = joint_names(3)
-T_NS = 3 * C.NS_PER_S + 7
+T_NS = 3 * stamps.NS_PER_S + 7
 
 
 def _typed(msg):
@@ -30,20 +30,20 @@ def test_joint_state_codec_both_ways(velocity):
     data = codec.encode(T_NS, position, speed)
     assert data == M.encode_joint_state(T_NS, NAMES, position, speed if velocity else ())
     msg = deserialize_message(data, JointState)
-    assert msg.name == NAMES and list(msg.position) == list(position) and C.ns_from_stamp(msg.header.stamp) == T_NS
-    for payload in (data, _typed(C.joint_state_from_arrays(C.stamp_from_ns(T_NS), NAMES, position, speed))):
+    assert msg.name == NAMES and list(msg.position) == list(position) and stamps.ns_from_stamp(msg.header.stamp) == T_NS
+    for payload in (data, _typed(ros_convert.joint_state_from_arrays(ros_convert.stamp_from_ns(T_NS), NAMES, position, speed))):
         t_ns, got_position, got_velocity = codec.decode(payload)
         assert t_ns == T_NS and np.array_equal(got_position, position)
         assert (got_velocity is None) if not velocity else np.array_equal(got_velocity, speed)
 
 
 @pytest.mark.parametrize('msg', [
-    C.joint_state_from_arrays(0, NAMES[:2], [1.0, 2.0], [1.0, 2.0]),               # wrong size
-    C.joint_state_from_arrays(0, ['a', 'b', 'c'], [1.0, 2.0, 3.0], [1.0, 2.0, 3.0]),   # wrong names
-    C.joint_state_from_arrays(0, NAMES, [1.0, math.nan, 3.0], [1.0, 2.0, 3.0]),     # not finite
-    C.joint_state_from_arrays(0, NAMES, [1.0, 2.0, 3.0], [1.0, math.inf, 3.0]),
-    C.joint_state_from_arrays(0, NAMES, [1.0, 2.0, 3.0]),                           # no velocity
-    C.joint_state_from_arrays(0, NAMES, [1.0, 2.0, 3.0], [1.0, 2.0, 3.0], [0.0, 0.0, 0.0]),   # effort
+    ros_convert.joint_state_from_arrays(0, NAMES[:2], [1.0, 2.0], [1.0, 2.0]),               # wrong size
+    ros_convert.joint_state_from_arrays(0, ['a', 'b', 'c'], [1.0, 2.0, 3.0], [1.0, 2.0, 3.0]),   # wrong names
+    ros_convert.joint_state_from_arrays(0, NAMES, [1.0, math.nan, 3.0], [1.0, 2.0, 3.0]),     # not finite
+    ros_convert.joint_state_from_arrays(0, NAMES, [1.0, 2.0, 3.0], [1.0, math.inf, 3.0]),
+    ros_convert.joint_state_from_arrays(0, NAMES, [1.0, 2.0, 3.0]),                           # no velocity
+    ros_convert.joint_state_from_arrays(0, NAMES, [1.0, 2.0, 3.0], [1.0, 2.0, 3.0], [0.0, 0.0, 0.0]),   # effort
 ])
 def test_joint_state_codec_leaves_anything_else_to_the_typed_path(msg):
     assert JointStateCodec(NAMES, velocity=True).decode(_typed(msg)) is None
@@ -56,19 +56,19 @@ def test_joint_state_codec_refuses_big_endian_and_short_payloads():
     with pytest.raises(ValueError, match='2 values for 3 names'):
         codec.encode(0, [1.0, 2.0])
     with pytest.raises(ValueError, match='does not fit'):
-        codec.encode(2 ** 31 * C.NS_PER_S, [1.0, 2.0, 3.0])
+        codec.encode(2 ** 31 * stamps.NS_PER_S, [1.0, 2.0, 3.0])
 
 
 def test_wrench_and_clock_codecs():
     codec = WrenchZCodec(ACTUATOR_FRAME)
     data = codec.encode(T_NS, -12.5)
     assert data == M.encode_wrench_stamped(T_NS, ACTUATOR_FRAME, (0.0, 0.0, -12.5))
-    assert codec.decode(_typed(C.wrench_z_msg(C.stamp_from_ns(T_NS), ACTUATOR_FRAME, 3.25))) == (T_NS, 3.25)
-    assert codec.decode(_typed(C.wrench_z_msg(C.stamp_from_ns(T_NS), 'collector', 3.25))) is None
+    assert codec.decode(_typed(ros_convert.wrench_z_msg(ros_convert.stamp_from_ns(T_NS), ACTUATOR_FRAME, 3.25))) == (T_NS, 3.25)
+    assert codec.decode(_typed(ros_convert.wrench_z_msg(ros_convert.stamp_from_ns(T_NS), 'collector', 3.25))) is None
     t_ns, force = codec.decode(codec.encode(T_NS, math.inf))           # the receivers refuse it themselves
     assert t_ns == T_NS and force == math.inf
     assert ClockCodec().encode(T_NS) == M.encode_clock(T_NS)
-    assert ClockCodec.decode(_typed(C.clock_msg(C.stamp_from_ns(T_NS)))) == T_NS
+    assert ClockCodec.decode(_typed(ros_convert.clock_msg(ros_convert.stamp_from_ns(T_NS)))) == T_NS
     assert ClockCodec.decode(b'\x00\x01') is None
     assert struct.unpack_from('<d', data, len(data) - 32)[0] == -12.5     # force.z, then the torque
 
@@ -77,17 +77,17 @@ def test_writers_give_the_builders_messages():
     # compared as messages: rclpy leaves the padding bytes of its serialisation uninitialised
     from rclpy.serialization import deserialize_message
     position, velocity = np.array([1.0, 2.0, 3.0]), np.array([4.0, 5.0, 6.0])
-    writer = C.JointStateWriter(NAMES, velocity=True)
+    writer = ros_convert.JointStateWriter(NAMES, velocity=True)
 
     def same(a, b):
         return deserialize_message(_typed(a), type(a)) == deserialize_message(_typed(b), type(b))
     for t_ns in (0, T_NS, 5):
         assert same(writer.fill(t_ns, position, velocity),
-                    C.joint_state_from_arrays(C.stamp_from_ns(t_ns), NAMES, position, velocity))
-    assert same(C.WrenchZWriter('actuator').fill(T_NS, 2.5), C.wrench_z_msg(C.stamp_from_ns(T_NS), 'actuator', 2.5))
-    assert same(C.AccelZWriter('collector').fill(T_NS, -1.5), C.accel_z_msg(C.stamp_from_ns(T_NS), 'collector', -1.5))
-    assert same(C.PointWriter('track').fill(T_NS, 1.0, z=5.3), C.point_msg(C.stamp_from_ns(T_NS), 'track', 1.0, z=5.3))
+                    ros_convert.joint_state_from_arrays(ros_convert.stamp_from_ns(t_ns), NAMES, position, velocity))
+    assert same(ros_convert.WrenchZWriter('actuator').fill(T_NS, 2.5), ros_convert.wrench_z_msg(ros_convert.stamp_from_ns(T_NS), 'actuator', 2.5))
+    assert same(ros_convert.AccelZWriter('collector').fill(T_NS, -1.5), ros_convert.accel_z_msg(ros_convert.stamp_from_ns(T_NS), 'collector', -1.5))
+    assert same(ros_convert.PointWriter('track').fill(T_NS, 1.0, z=5.3), ros_convert.point_msg(ros_convert.stamp_from_ns(T_NS), 'track', 1.0, z=5.3))
     assert not same(writer.fill(1, position, velocity),
-                    C.joint_state_from_arrays(C.stamp_from_ns(2), NAMES, position, velocity))   # the stamp counts
+                    ros_convert.joint_state_from_arrays(ros_convert.stamp_from_ns(2), NAMES, position, velocity))   # the stamp counts
     with pytest.raises(ValueError, match='position has 2 entries for 3 names'):
         writer.fill(0, [1.0, 2.0], velocity)

@@ -35,8 +35,9 @@ import math
 import numpy as np
 
 from panto_msgs_py import topics as T
-from panto_msgs_py.convert import ns_from_seconds
-from panto_msgs_py.recording import RunRecorder, run_metadata
+from panto_msgs_py.mcap_writer import RunRecorder
+from panto_msgs_py.run_metadata import build_run_metadata
+from panto_msgs_py.stamps import ns_from_seconds
 
 ANALYSIS_SPANS = 2
 RUN_END_METADATA_NAME = 'panto_run_end'
@@ -70,28 +71,18 @@ def plant_run_metadata(plant, settings=None, mode='offline', extra=None):
     from panto_sim.metrics import central_section
     K = tuple(settings.K) if settings is not None else ()
     gamma = settings.gamma if settings is not None else float('nan')
-    metadata = run_metadata(
-        seed=settings.seed if settings is not None else DEFAULT_SEED, line=plant.line.name,
-        speed_kmh=plant.scenario.speed_kmh, pantograph=plant.pantograph.name, gain=K, gamma=gamma, mode=mode,
-        parameters=run_parameters(plant, settings))
     section = central_section(plant.line_length_m, plant.line.span_m, ANALYSIS_SPANS)
-    metadata.update({
-        'control': 'passive' if settings is None else ('on' if settings.control else 'off'),
-        'dt_s': repr(float(plant.dt)),
-        'dt_ns': str(ns_from_seconds(plant.dt)),
-        'spans': str(plant.scenario.spans),
-        'span_m': repr(float(plant.line.span_m)),
-        'line_length_m': repr(float(plant.line_length_m)),
-        'start_position_m': repr(float(plant.start_position_m)),
-        'total_steps': str(plant.total_steps),
-        'uplift_force_N': repr(float(plant.uplift_force_N)),
-        'support_positions_m': json.dumps([float(x) for x in plant.support_positions_m]),
-        'analysis_spans': str(ANALYSIS_SPANS),
-        'analysis_section_m': json.dumps([float(section[0]), float(section[1])]),
-        'element_length_m': repr(float(plant.scenario.element_length_m)),
-        'unevenness_m': json.dumps([plant.scenario.unevenness_amplitude_m, plant.scenario.unevenness_wavelength_m]),
-        'control_period_steps': str(settings.control_period_steps if settings is not None else 1),
-    })
+    metadata = build_run_metadata(
+        mode=mode, seed=settings.seed if settings is not None else DEFAULT_SEED, line=plant.line.name,
+        speed_kmh=plant.scenario.speed_kmh, pantograph=plant.pantograph.name, K=K, gamma=gamma,
+        parameters=run_parameters(plant, settings), control=None if settings is None else settings.control,
+        dt_s=plant.dt, spans=plant.scenario.spans, span_m=plant.line.span_m, line_length_m=plant.line_length_m,
+        start_position_m=plant.start_position_m, total_steps=plant.total_steps,
+        uplift_force_N=plant.uplift_force_N, support_positions_m=plant.support_positions_m,
+        analysis_spans=ANALYSIS_SPANS, analysis_section_m=section,
+        element_length_m=plant.scenario.element_length_m,
+        unevenness_m=(plant.scenario.unevenness_amplitude_m, plant.scenario.unevenness_wavelength_m),
+        control_period_steps=settings.control_period_steps if settings is not None else 1)
     if extra:
         metadata.update({key: value if isinstance(value, str) else json.dumps(value) for key, value in extra.items()})
     return metadata

@@ -39,10 +39,13 @@ import time
 import numpy as np
 from rclpy.node import Node
 
-from panto_msgs_py import convert, topics, wire
-from panto_msgs_py.node_support import (say, EXIT_FAILURE, RECORDER_NODE, Diagnostics, ScenarioParameters,
-                                        StampClock, check_dt_ns, declare_node_parameters, default_use_sim_time,
-                                        deserialize, run_node, steady_clock)
+from panto_msgs_py import cdr, convert, ros_convert, topics
+from panto_msgs_py.ros_clock import default_use_sim_time, StampClock, steady_clock
+from panto_msgs_py.ros_convert import deserialize
+from panto_msgs_py.ros_diagnostics import Diagnostics
+from panto_msgs_py.ros_node import declare_node_parameters, run_node, say
+from panto_msgs_py.ros_qos import qos_profile
+from panto_msgs_py.scenario_params import EXIT_FAILURE, RECORDER_NODE, check_dt_ns, ScenarioParameters
 from panto_msgs_py.param_schema import param_field
 from panto_sim.plant import PlantDivergedError
 
@@ -95,9 +98,9 @@ class PlantParameters(ScenarioParameters):
 class PlantNode(Node):
     """The plant core behind topics; see the module docstring for the protocol."""
 
-    def __init__(self, **node_options):
+    def __init__(self, argv=None, **node_options):
         super().__init__('plant', **node_options)
-        self.params = p = declare_node_parameters(self, PlantParameters)
+        self.params = p = declare_node_parameters(self, PlantParameters, argv)
         default_use_sim_time(self)
         self.dt_ns = check_dt_ns(p)
         from panto_sim.closed_loop import ActuatorStage
@@ -126,29 +129,29 @@ class PlantNode(Node):
         self._pub = {}
         for name in PLANT_TOPICS:
             spec = qos[name]
-            self._pub[name] = self.create_publisher(spec.msg_class(), name, spec.qos_profile())
-        self._state_codec = wire.JointStateCodec(self.names, velocity=True)   # the loop's message: raw CDR
-        self._clock_codec = wire.ClockCodec()
+            self._pub[name] = self.create_publisher(spec.msg_class(), name, qos_profile(spec))
+        self._state_codec = cdr.JointStateCodec(self.names, velocity=True)   # the loop's message: raw CDR
+        self._clock_codec = cdr.ClockCodec()
         # the other outputs: one message object per topic, refilled each step (convert's writers)
         self._writers = {
-            topics.CONTACT_FORCE: convert.WrenchZWriter(topics.COLLECTOR_FRAME),
-            topics.COLLECTOR_ACCELERATION: convert.AccelZWriter(topics.COLLECTOR_FRAME),
-            topics.CONTACT_POINT: convert.PointWriter(topics.TRACK_FRAME),
-            topics.SUPPORT_UPLIFT: convert.JointStateWriter(self.support_names),
-            topics.APPLIED_FORCE: convert.WrenchZWriter(topics.ACTUATOR_FRAME),
+            topics.CONTACT_FORCE: ros_convert.WrenchZWriter(topics.COLLECTOR_FRAME),
+            topics.COLLECTOR_ACCELERATION: ros_convert.AccelZWriter(topics.COLLECTOR_FRAME),
+            topics.CONTACT_POINT: ros_convert.PointWriter(topics.TRACK_FRAME),
+            topics.SUPPORT_UPLIFT: ros_convert.JointStateWriter(self.support_names),
+            topics.APPLIED_FORCE: ros_convert.WrenchZWriter(topics.ACTUATOR_FRAME),
         }
         self.sim_clock = StampClock(self)   # the plant makes the time: no /clock subscription of its own
         spec = qos[topics.ACTUATOR_FORCE]
         # raw: the force is read from the bytes (panto_msgs_py.wire), typed only when that fails
-        self._force_codec = wire.WrenchZCodec(topics.ACTUATOR_FRAME)
-        self.create_subscription(spec.msg_class(), topics.ACTUATOR_FORCE, self._on_force, spec.qos_profile(),
+        self._force_codec = cdr.WrenchZCodec(topics.ACTUATOR_FRAME)
+        self.create_subscription(spec.msg_class(), topics.ACTUATOR_FORCE, self._on_force, qos_profile(spec),
                                  raw=True)
         self.recorder_unmatched = None       # the recorder's unmatched_loop_topics (wait_for_recorder)
         self._recorder_status_sub = None
         if p.wait_for_recorder:
             spec = qos[topics.DIAGNOSTICS]
             self._recorder_status_sub = self.create_subscription(spec.msg_class(), topics.DIAGNOSTICS,
-                                                                 self._on_diagnostics, spec.qos_profile())
+                                                                 self._on_diagnostics, qos_profile(spec))
 
         self.state = plant.initial_state()
         self.outputs = plant.initial_outputs(self.state)

@@ -2,18 +2,21 @@
 
 * Subscribes with ``raw=True`` to every topic of :data:`panto_msgs_py.topics.TOPICS` (``/clock``
   included; ``topics`` restricts the set) with that topic's QoS, and writes the CDR bytes with
-  ``log_time = publish_time =`` the message's own stamp (:func:`~panto_msgs_py.mcap_schemas.leading_stamp_ns`);
+  ``log_time = publish_time =`` the message's own stamp (:func:`~panto_msgs_py.cdr.leading_stamp_ns`);
   ``controller/gain`` has no stamp and is logged at the recorder's current sim time (``/clock``).
   The file is then indexed by sim time exactly like the offline runner's (panto_sim.mcap_offline).
-* Metadata: ``panto_run`` at start from the scenario parameters, which the recorder declares
-  under the same names as every other node (``line, speed, spans, pantograph, seed, control,
-  dt, ...``: config/sil.yaml's ``/**`` block sets them for all nodes at once), plus ``mode``
-  (default ``lockstep``) and the line geometry the report needs (span, supports, analysis
-  section, from the line file). The gain (K, gamma) is not a parameter: it is recorded from
-  ``controller/gain`` and repeated, with per-topic counts, in ``panto_run_end`` at close.
+* Metadata: ``panto_run`` (panto_msgs_py.run_metadata.build_run_metadata) from the scenario
+  parameters, which the recorder declares under the same names as every other node (``line,
+  speed, spans, pantograph, seed, control, dt, ...``: config/sil.yaml's ``/**`` block sets them
+  for all nodes at once), plus ``mode`` (default ``lockstep``), the line geometry the report needs
+  (span, supports, analysis section, from the line file) and the controller's gain. The gain
+  (K, gamma) is not a parameter: it comes from ``controller/gain`` (TRANSIENT_LOCAL, so a late
+  recorder still gets it). With ``control`` false ``panto_run`` is written at start (no gain:
+  ``[]`` and NaN); with ``control`` true it is written when the gain arrives, or at close if it
+  never does. The gain is repeated, with per-topic counts, in ``panto_run_end`` at close.
 * The chunk in progress is flushed about once per wall-clock second (``flush_period_s``), so a
   SIGKILL loses at most that second; SIGINT/SIGTERM close the file cleanly (summary included)
-  through :func:`~panto_msgs_py.recording.install_finalizer`, then stop the node.
+  through :func:`~panto_msgs_py.ros_signals.close_recorder_on_signals`, then stop the node.
 * Readiness: once every subscription exists the node logs ``recording N topics to PATH`` and, when
   ``ready_file`` is set, writes that file (its content is the output path): scripts wait for it.
 * Matching: a loop topic (volatile, stamped: every topic but the gain and ``/diagnostics``) loses
@@ -36,13 +39,24 @@ import sys
 import time
 
 from rclpy.node import Node
+from rclpy.serialization import deserialize_message
+from std_msgs.msg import Float64MultiArray
 
 from panto_msgs_py import topics
+from panto_msgs_py.cdr import leading_stamp_ns
+from panto_msgs_py.convert import gain_from_msg
 from panto_msgs_py.errors import PantoInputError
-from panto_msgs_py.mcap_schemas import leading_stamp_ns
-from panto_msgs_py.node_support import (RECORDER_NODE, ScenarioParameters, StampClock, declare_node_parameters,
-                                        default_use_sim_time, run_node, steady_clock)
+from panto_msgs_py.mcap_writer import RunRecorder
 from panto_msgs_py.param_schema import REQUIRED, param_field
+from panto_msgs_py.ros_clock import StampClock, default_use_sim_time, steady_clock
+from panto_msgs_py.ros_convert import diagnostic_counts_msg
+from panto_msgs_py.ros_node import declare_node_parameters, run_node
+from panto_msgs_py.ros_qos import qos_profile
+from panto_msgs_py.ros_signals import close_recorder_on_signals
+from panto_msgs_py.run_metadata import RUN_END_METADATA_NAME, RUN_METADATA_NAME, build_run_metadata
+from panto_msgs_py.scenario_params import RECORDER_NODE, ScenarioParameters
+from panto_sim.metrics import central_section
+from panto_sim.params import load_line
 
 READY_LOG = 'recording'
 
@@ -67,29 +81,24 @@ class RecorderParameters(ScenarioParameters):
                                       400, read_only=True)
 
 
-def recorder_metadata(params):
-    """``panto_run`` of a live recording: scenario, mode, versions, digest and the line geometry."""
-    from panto_msgs_py.recording import run_metadata
-    from panto_sim.metrics import central_section
-    from panto_sim.params import load_line
+def scenario_parameter_dict(params):
+    """``{name: value}`` of the :class:`ScenarioParameters` fields of ``params``: what the digest covers."""
+    return {f.name: getattr(params, f.name) for f in dataclasses.fields(ScenarioParameters)}
+
+
+def recorder_metadata(params, K=(), gamma=float('nan')):
+    """``panto_run`` of a live recording: scenario, mode, gain, versions, digest and the line geometry."""
     span = float(load_line(params.line).span_m)
     length = span * params.spans
-    section = central_section(length, span, params.analysis_spans)
-    scenario = {f.name: getattr(params, f.name) for f in dataclasses.fields(ScenarioParameters)}
-    metadata = run_metadata(seed=params.seed, line=params.line, speed_kmh=params.speed, pantograph=params.pantograph,
-                            gain=[], gamma=float('nan'), mode=params.mode, parameters=scenario)
-    metadata.update({
-        'control': 'on' if params.control else 'off',
-        'dt_s': repr(float(params.dt)), 'dt_ns': str(params.dt_ns), 'spans': str(params.spans),
-        'span_m': repr(span), 'line_length_m': repr(length), 'start_position_m': repr(0.5 * span),
-        'support_positions_m': json.dumps([span * i for i in range(params.spans + 1)]),
-        'analysis_spans': str(params.analysis_spans),
-        'analysis_section_m': json.dumps([float(section[0]), float(section[1])]),
-        'element_length_m': repr(float(params.element_length)),
-        'unevenness_m': json.dumps([params.unevenness_amplitude, params.unevenness_wavelength]),
-        'control_period_steps': str(params.control_period_steps),
-    })
-    return metadata, scenario
+    return build_run_metadata(
+        mode=params.mode, seed=params.seed, line=params.line, speed_kmh=params.speed, pantograph=params.pantograph,
+        K=K, gamma=gamma, parameters=scenario_parameter_dict(params), control=params.control, dt_s=params.dt,
+        spans=params.spans, span_m=span, line_length_m=length, start_position_m=0.5 * span,
+        support_positions_m=[span * i for i in range(params.spans + 1)], analysis_spans=params.analysis_spans,
+        analysis_section_m=central_section(length, span, params.analysis_spans),
+        element_length_m=params.element_length,
+        unevenness_m=(params.unevenness_amplitude, params.unevenness_wavelength),
+        control_period_steps=params.control_period_steps)
 
 
 class RecorderNode(Node):
@@ -99,24 +108,26 @@ class RecorderNode(Node):
     signal handlers alone; :meth:`close` then finalises the file.
     """
 
-    def __init__(self, install_signal_handlers=True, **node_options):
+    def __init__(self, install_signal_handlers=True, argv=None, **node_options):
         super().__init__(RECORDER_NODE, **node_options)
-        self.params = p = declare_node_parameters(self, RecorderParameters)
+        self.params = p = declare_node_parameters(self, RecorderParameters, argv)
         default_use_sim_time(self)
-        from panto_msgs_py.recording import RunRecorder, install_finalizer
         wanted = list(p.topics) or list(topics.TOPICS)
         unknown = [name for name in wanted if name not in topics.TOPICS and name.lstrip('/') not in topics.TOPICS]
         if unknown:
             raise PantoInputError(f'topics: {unknown[0]!r} is not a panto topic; known: {", ".join(topics.TOPICS)}')
-        metadata, scenario = recorder_metadata(p)
+        load_line(p.line)          # a bad line is refused before the file exists
         output = pathlib.Path(p.output)
         try:
             output.parent.mkdir(parents=True, exist_ok=True)
-            self.recorder = RunRecorder(output, metadata, namespace=self.get_namespace())
+            self.recorder = RunRecorder(output, namespace=self.get_namespace())
         except OSError as error:
             raise PantoInputError(f'output={p.output!r}: {error.strerror}') from None
-        self.recorder.add_parameters(scenario)
-        self._uninstall = install_finalizer(self.recorder) if install_signal_handlers else None
+        self.recorder.add_parameters(scenario_parameter_dict(p))
+        self.run_metadata_written = False
+        if not p.control:          # passive run: no gain will come, the record is complete now
+            self._write_run_metadata()
+        self._uninstall = close_recorder_on_signals(self.recorder) if install_signal_handlers else None
         self.gain = None
         self.first_message_wall = None
         self.last_message_wall = None
@@ -130,13 +141,13 @@ class RecorderNode(Node):
             spec = topics.topic_spec(name)
             callback = self._on_gain if spec.name == topics.CONTROLLER_GAIN else self._writer_for(spec.name)
             self._raw_subscriptions.append(self.create_subscription(spec.msg_class(), spec.name, callback,
-                                                                spec.qos_profile(), raw=True))
+                                                                qos_profile(spec), raw=True))
         self.topics = [topics.topic_spec(name).name for name in wanted]
         self._loop_subscriptions = [sub for sub, name in zip(self._raw_subscriptions, self.topics)
                                     if name != topics.DIAGNOSTICS and topics.TOPICS[name].qos.durability == 'volatile']
         self.unmatched_loop_topics = None
         spec = topics.TOPICS[topics.DIAGNOSTICS]
-        self._status_pub = self.create_publisher(spec.msg_class(), topics.DIAGNOSTICS, spec.qos_profile())
+        self._status_pub = self.create_publisher(spec.msg_class(), topics.DIAGNOSTICS, qos_profile(spec))
         self._match_timer = self.create_timer(0.05, self._check_matched, clock=steady_clock())
         self._status_timer = self.create_timer(1.0, self._repeat_status, clock=steady_clock())
         self._flush_timer = self.create_timer(p.flush_period_s, self.recorder.flush, clock=steady_clock())
@@ -170,12 +181,17 @@ class RecorderNode(Node):
     def _on_gain(self, data):
         self.recorder.write_cdr(topics.CONTROLLER_GAIN, data, self.get_clock().now().nanoseconds)
         try:
-            from panto_msgs_py.convert import gain_from_msg
-            from rclpy.serialization import deserialize_message
-            from std_msgs.msg import Float64MultiArray
             self.gain = gain_from_msg(deserialize_message(data, Float64MultiArray))
         except Exception:        # noqa: BLE001  a malformed gain is still recorded as it came
             self.gain = None
+        if self.gain is not None and not self.run_metadata_written and not self.recorder.closed:
+            self._write_run_metadata()
+
+    def _write_run_metadata(self):
+        """``panto_run``, once: with the controller's (K, gamma) when one was received."""
+        K, gamma = self.gain if getattr(self, 'gain', None) is not None else ((), float('nan'))
+        self.recorder.add_metadata(RUN_METADATA_NAME, recorder_metadata(self.params, K, gamma))
+        self.run_metadata_written = True
 
     def _seen(self):
         now = time.monotonic()
@@ -197,7 +213,6 @@ class RecorderNode(Node):
             self._publish_status()
 
     def _publish_status(self):
-        from panto_msgs_py.convert import diagnostic_counts_msg
         if self.unmatched_loop_topics is None:
             return
         names = self._unmatched_names
@@ -222,11 +237,13 @@ class RecorderNode(Node):
         """Write ``panto_run_end`` (counts, gain) and finish the file; idempotent, safe after a signal."""
         recorder = self.recorder
         if not recorder.closed:
+            if not self.run_metadata_written:
+                self._write_run_metadata()
             end = {'message_counts': json.dumps(recorder.message_counts, sort_keys=True)}
             if self.gain is not None:
                 end['controller_gain'] = json.dumps([float(v) for v in self.gain[0]])
                 end['controller_gamma'] = repr(float(self.gain[1]))
-            recorder.add_metadata('panto_run_end', end)
+            recorder.add_metadata(RUN_END_METADATA_NAME, end)
         recorder.close()
 
     def finish(self):

@@ -25,12 +25,16 @@ import os
 import sys
 import time
 
+from mcap.exceptions import McapError
 from rclpy.node import Node
 
 from panto_msgs_py import topics
+from panto_msgs_py.cdr import encode_clock, leading_stamp_ns
 from panto_msgs_py.errors import PantoInputError
-from panto_msgs_py.node_support import declare_node_parameters
 from panto_msgs_py.param_schema import REQUIRED, param_field
+from panto_msgs_py.recording import step_groups
+from panto_msgs_py.ros_node import declare_node_parameters, run_node
+from panto_msgs_py.ros_qos import qos_profile
 
 
 @dataclasses.dataclass(frozen=True)
@@ -54,66 +58,37 @@ class ReplayParameters:
                                   60.0, read_only=True)
 
 
-def load_groups(path, wanted=None):
-    """``(one_shot, groups)`` of a run file: raw messages ``(topic, cdr)`` grouped by log time.
-
-    ``one_shot``: messages of TRANSIENT_LOCAL topics (the gain), published once at start;
-    ``groups``: ``[(t_ns, [(topic, cdr), ...]), ...]`` sorted by t_ns, file order within a group.
-    ``wanted``: relative or absolute topic names to keep (None = all). The recorded ``/clock`` is left out.
-    """
-    return _load_groups(path, wanted)
-
-
-def _load_groups(path, wanted):
-    from mcap.exceptions import McapError
-    from mcap.records import Channel, Message
-
-    from panto_msgs_py.recording import iter_records
-    keep = None if wanted is None else {topics.resolve_topic_name(t) for t in wanted}
-    channels, one_shot, by_time = {}, [], {}
+def load_groups(path, wanted):
+    """:func:`panto_msgs_py.recording.step_groups` of the ``input`` file; one line if it cannot be read."""
     try:
-        for record, _ in iter_records(path):
-            if isinstance(record, Channel):
-                channels[record.id] = record
-            elif isinstance(record, Message):
-                name = channels[record.channel_id].topic
-                if name == topics.CLOCK or (keep is not None and name not in keep):
-                    continue
-                spec = topics.TOPICS.get(name) or topics.TOPICS.get(name.lstrip('/'))
-                if spec is None:
-                    continue
-                if spec.qos.durability == 'transient_local':
-                    one_shot.append((spec.name, bytes(record.data)))
-                else:
-                    by_time.setdefault(record.log_time, []).append((spec.name, bytes(record.data)))
+        return step_groups(path, wanted)
     except (McapError, OSError, ValueError) as error:
         raise PantoInputError(f'input={path}: cannot read ({" ".join(str(error).split())})') from None
-    return one_shot, sorted(by_time.items())
 
 
 class ReplayNode(Node):
     """Publishes a run file again; drive it with :func:`run_replay` (or ``main``)."""
 
-    def __init__(self, **node_options):
+    def __init__(self, argv=None, **node_options):
         super().__init__('replay', **node_options)
-        self.params = p = declare_node_parameters(self, ReplayParameters)
+        self.params = p = declare_node_parameters(self, ReplayParameters, argv)
         if not os.path.isfile(p.input):
             raise PantoInputError(f'input={p.input!r}: no such file')
         for name in list(p.topics) + [n for n in (p.wait_for, p.wait_after) if n]:
             if name not in topics.TOPICS and name.lstrip('/') not in topics.TOPICS:
                 raise PantoInputError(f'{name!r} is not a panto topic; known: {", ".join(topics.TOPICS)}')
-        self.one_shot, self.groups = _load_groups(p.input, list(p.topics) or None)
+        self.one_shot, self.groups = load_groups(p.input, list(p.topics) or None)
         names = {name for name, _ in self.one_shot} | {name for _, group in self.groups for name, _ in group}
         self._pubs = {}
         for name in sorted(names) + ([topics.CLOCK] if p.clock else []):
             spec = topics.topic_spec(name)
-            self._pubs[spec.name] = self.create_publisher(spec.msg_class(), spec.name, spec.qos_profile())
+            self._pubs[spec.name] = self.create_publisher(spec.msg_class(), spec.name, qos_profile(spec))
         self.wait_for = topics.topic_spec(p.wait_for).name if p.wait_for else None
         self.wait_after = topics.topic_spec(p.wait_after).name if p.wait_after else None
         self.answered_ns = -1
         if self.wait_for:
             spec = topics.topic_spec(self.wait_for)
-            self.create_subscription(spec.msg_class(), spec.name, self._on_answer, spec.qos_profile(), raw=True)
+            self.create_subscription(spec.msg_class(), spec.name, self._on_answer, qos_profile(spec), raw=True)
         self.index = 0
         self.last_group_size = 0
         self.published = 0
@@ -129,7 +104,6 @@ class ReplayNode(Node):
                                f'{", waiting for " + self.wait_for if self.wait_for else ""})')
 
     def _on_answer(self, data):
-        from panto_msgs_py.mcap_schemas import leading_stamp_ns
         try:
             self.answered_ns = max(self.answered_ns, leading_stamp_ns(data))
         except ValueError:
@@ -200,7 +174,6 @@ class ReplayNode(Node):
 
     def _publish_group(self, t_ns, group):
         if self.params.clock:
-            from panto_msgs_py.mcap_schemas import encode_clock
             self._pubs[topics.CLOCK].publish(encode_clock(t_ns))
         for name, data in group:
             self._pubs[name].publish(data)
@@ -231,40 +204,14 @@ def spin_pending(executor, pause_s, drain):
         executor.spin_once(timeout_sec=0.0)
 
 
-def main(args=None):
-    """The Jazzy main() shape (node_support.run_node), driving :meth:`ReplayNode.advance` between spins."""
-    import rclpy
-    from rclpy.executors import ExternalShutdownException
+def drive(executor, node):
+    """One pacing step of :func:`panto_msgs_py.ros_node.run_node`'s loop: publish what is due, then spin."""
+    spin_pending(executor, node.advance(), node.last_group_size + 2)
 
-    from panto_msgs_py.errors import EXIT_BAD_INPUT
-    from panto_msgs_py.node_support import command_line, make_executor
-    argv = sys.argv if args is None else args
-    try:
-        rclpy.init(args=argv)
-    except Exception as error:       # noqa: BLE001
-        print(f'replay: error: {" ".join(str(error).split())}', file=sys.stderr)
-        sys.exit(EXIT_BAD_INPUT)
-    node, status = None, 0
-    try:
-        try:
-            with command_line(argv):
-                node = ReplayNode()
-        except PantoInputError as error:
-            print(f'replay: error: {error}', file=sys.stderr)
-            status = EXIT_BAD_INPUT
-            raise KeyboardInterrupt from None      # straight to the clean-up
-        executor = make_executor(os.environ.get('PANTO_EXECUTOR', 'events'), rclpy.get_default_context())
-        executor.add_node(node)
-        while rclpy.ok() and not node.done:
-            spin_pending(executor, node.advance(), node.last_group_size + 2)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.finish()
-            node.destroy_node()
-        rclpy.try_shutdown()
-    sys.exit(status)
+
+def main(args=None):
+    """The Jazzy main() shape (ros_node.run_node), driving :meth:`ReplayNode.advance` between spins."""
+    sys.exit(run_node(ReplayNode, args, prog='replay', drive=drive))
 
 
 if __name__ == '__main__':

@@ -12,9 +12,13 @@ import sys
 import numpy as np
 from rclpy.node import Node
 
-from panto_msgs_py import convert, topics, wire
-from panto_msgs_py.node_support import (say, Diagnostics, ScenarioParameters, StampClock, check_dt_ns,
-                                        declare_node_parameters, default_use_sim_time, deserialize, run_node)
+from panto_msgs_py import cdr, convert, stamps, topics
+from panto_msgs_py.ros_clock import default_use_sim_time, StampClock
+from panto_msgs_py.ros_convert import deserialize
+from panto_msgs_py.ros_diagnostics import Diagnostics
+from panto_msgs_py.ros_node import declare_node_parameters, run_node, say
+from panto_msgs_py.ros_qos import qos_profile
+from panto_msgs_py.scenario_params import check_dt_ns, ScenarioParameters
 from panto_msgs_py.param_schema import param_field
 
 
@@ -32,9 +36,9 @@ class SensorParameters(ScenarioParameters):
 
 
 class SensorNode(Node):
-    def __init__(self, **node_options):
+    def __init__(self, argv=None, **node_options):
         super().__init__('sensors', **node_options)
-        self.params = p = declare_node_parameters(self, SensorParameters)
+        self.params = p = declare_node_parameters(self, SensorParameters, argv)
         default_use_sim_time(self)
         from panto_sim.closed_loop import LoopSettings, SensorStage
         self.dt_ns = check_dt_ns(p)
@@ -49,12 +53,12 @@ class SensorNode(Node):
         self.measured = 0
         self.diag = Diagnostics(self, ('malformed_states', 'out_of_order_states'))
         spec = topics.TOPICS[topics.DISPLACEMENT]
-        self._pub = self.create_publisher(spec.msg_class(), topics.DISPLACEMENT, spec.qos_profile())
-        self._state_codec = wire.JointStateCodec(self.names, velocity=True)   # raw CDR in and out
-        self._y_codec = wire.JointStateCodec(self.names)
+        self._pub = self.create_publisher(spec.msg_class(), topics.DISPLACEMENT, qos_profile(spec))
+        self._state_codec = cdr.JointStateCodec(self.names, velocity=True)   # raw CDR in and out
+        self._y_codec = cdr.JointStateCodec(self.names)
         self.sim_clock = StampClock(self)     # sim time from the states' stamps, not from /clock
         spec = topics.TOPICS[topics.PANTOGRAPH_STATE]
-        self.create_subscription(spec.msg_class(), topics.PANTOGRAPH_STATE, self._on_state, spec.qos_profile(),
+        self.create_subscription(spec.msg_class(), topics.PANTOGRAPH_STATE, self._on_state, qos_profile(spec),
                                  raw=True)
 
     def _on_state(self, data):
@@ -65,7 +69,7 @@ class SensorNode(Node):
             try:
                 msg = deserialize(data, topics.PANTOGRAPH_STATE)
                 reason = convert.check_joint_state(msg, topics.PANTOGRAPH_STATE, expected_names=self.names)
-                t_ns, position = convert.ns_from_stamp(msg.header.stamp), np.asarray(msg.position, dtype=float)
+                t_ns, position = stamps.ns_from_stamp(msg.header.stamp), np.asarray(msg.position, dtype=float)
             except Exception as error:        # noqa: BLE001
                 reason = f'{topics.PANTOGRAPH_STATE}: {error}'
         if reason:

@@ -1,0 +1,120 @@
+"""The Jazzy ``main()`` every panto node shares, and the helpers around building and spinning a node.
+
+* :func:`run_node`: ``rclpy.init(args=args)``, build, a ``spin_once`` loop until the node says it
+  is done, ``except (KeyboardInterrupt, ExternalShutdownException)``, ``finally`` summary, destroy,
+  ``rclpy.try_shutdown()``. A bad parameter is one line on stderr and exit status 2, and so is an
+  override on the command line that the node does not declare (:func:`declare_node_parameters`).
+* :func:`declare_node_parameters` ``(node, cls, argv)``: declare the node's parameter dataclass,
+  then check ``argv``'s overrides against it (panto_msgs_py.param_overrides). The argv is passed
+  explicitly: :func:`run_node` gives it to the node class as ``argv=``; a node built in-process
+  (a test) passes none and skips the check.
+* :func:`make_executor`, :func:`spin_until`, :func:`say`.
+"""
+import os
+import sys
+import time
+
+import rclpy
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.experimental import EventsExecutor
+
+from panto_msgs_py.errors import EXIT_BAD_INPUT, PantoInputError
+from panto_msgs_py.param_overrides import check_command_line_overrides
+from panto_msgs_py.profiling import CallbackTimer, start_profile, stop_profile
+from panto_msgs_py.ros_params import declare_from_dataclass
+
+
+def say(node, text):
+    """Log ``text`` at INFO, or print it to stderr once the context is shut down (after SIGINT)."""
+    if node.context.ok():
+        node.get_logger().info(text)
+    else:
+        print(f'[{node.get_name()}] {text}', file=sys.stderr, flush=True)
+
+
+def spin_until(executor, condition, timeout_s, step_s=0.01):
+    """Spin ``executor`` until ``condition()`` or the wall-clock deadline; returns condition()."""
+    deadline = time.monotonic() + timeout_s
+    while not condition() and time.monotonic() < deadline:
+        executor.spin_once(timeout_sec=step_s)
+    return condition()
+
+
+def make_executor(kind, context):
+    """``single`` (SingleThreadedExecutor) or ``events`` (EventsExecutor, only ever driven by spin_once).
+
+    ``rclpy.experimental.EventsExecutor`` is experimental API in Jazzy; it is the production
+    default (``PANTO_EXECUTOR=events``) because it costs less per callback on two cores (bench/graph.py).
+    """
+    if kind == 'events':
+        return EventsExecutor(context=context)
+    return SingleThreadedExecutor(context=context)
+
+
+def refuse_unknown_overrides(node, argv):
+    """Raise :class:`PantoInputError` for an override in ``argv`` that ``node`` would silently ignore."""
+    declared = node.list_parameters([], 0).names
+    check_command_line_overrides(argv, node.get_fully_qualified_name(), declared)
+
+
+def declare_node_parameters(node, cls, argv=None):
+    """``declare_from_dataclass(node, cls)``, then (with an ``argv``) the unknown-override check.
+
+    Both run before the node builds anything expensive, so a refused parameter costs no start-up.
+    """
+    params = declare_from_dataclass(node, cls)
+    if argv is not None:
+        refuse_unknown_overrides(node, argv)
+    return params
+
+
+def run_node(node_class, args=None, prog=None, drive=None):
+    """The Jazzy ``main()`` shape around ``node_class(argv=...)``; returns the exit status.
+
+    The node may define ``done`` (stop spinning when true), ``exit_code`` and ``finish()``
+    (called once at the end, e.g. to print statistics and the diagnostics summary). ``drive``
+    ``(executor, node)`` replaces the plain ``spin_once`` step (the replay node paces itself).
+    """
+    prog = prog or os.path.basename(sys.argv[0] or node_class.__name__)
+    argv = list(sys.argv if args is None else args)
+    try:
+        rclpy.init(args=argv)
+    except Exception as error:      # malformed --ros-args: rcl's message, one line
+        print(f'{prog}: error: {" ".join(str(error).split())}', file=sys.stderr)
+        return EXIT_BAD_INPUT
+    node = profiler = None
+    status = 0
+    timing = CallbackTimer() if os.environ.get('PANTO_TIMING') else None
+    if timing is not None:
+        timing.install(node_class)
+    try:
+        try:
+            node = node_class(argv=argv)
+        except PantoInputError as error:
+            print(f'{prog}: error: {error}', file=sys.stderr)
+            return EXIT_BAD_INPUT
+        executor = make_executor(os.environ.get('PANTO_EXECUTOR', 'events'), rclpy.get_default_context())
+        executor.add_node(node)
+        profiler = start_profile()
+        if timing is not None:
+            timing.start()
+        while rclpy.ok() and not getattr(node, 'done', False):
+            if drive is None:
+                executor.spin_once(timeout_sec=0.05)
+            else:
+                drive(executor, node)
+        status = getattr(node, 'exit_code', 0)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        status = getattr(node, 'exit_code', 0) if node is not None else 0
+    finally:
+        stop_profile(profiler, prog)
+        if timing is not None and hasattr(timing, '_started'):
+            timing.report(prog)
+        if node is not None:
+            try:
+                node.finish()
+            except Exception as error:   # a summary must never turn a clean stop into a traceback
+                print(f'{prog}: error while finishing: {error}', file=sys.stderr)
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return status

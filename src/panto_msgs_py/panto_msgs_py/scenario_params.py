@@ -1,0 +1,85 @@
+"""The scenario parameters every panto node declares, as a pure schema (no rclpy).
+
+:class:`ScenarioParameters` holds the parameters every node declares under the same names as the
+``scripts/run_sil.sh`` flags (``line``, ``speed`` in km/h, ``spans``, ``pantograph``, ``seed``,
+``control``, ``threshold``, ``dt``, ``control_period_steps``, ...). ``config/sil.yaml`` sets them
+once in its ``/**`` block, so ``-p speed:=320.0`` after the params file overrides them for every
+node (a node-specific key would beat a ``-p``: ros2-tooling.md, section 7). Its fields are also
+what a ``/**`` key may name (panto_msgs_py.param_overrides).
+"""
+import dataclasses
+
+from panto_msgs_py.errors import PantoInputError
+from panto_msgs_py.param_schema import param_field
+
+EXIT_FAILURE = 1
+RECORDER_NODE = 'recorder'      # the recorder's node name: the plant waits for it (wait_for_recorder)
+
+
+@dataclasses.dataclass(frozen=True)
+class ScenarioParameters:
+    """Scenario parameters shared by the four nodes (and the run_sil.sh flags of the same names)."""
+
+    line: str = param_field('beijing_tianjin', 'line name in config/lines or a path to a line YAML file', read_only=True)
+    speed: float = param_field(280.0, 'train speed', 'km/h', 1.0, 500.0, read_only=True)
+    spans: int = param_field(12, 'number of spans modelled', '', 3, 400, read_only=True)
+    pantograph: str = param_field('dsa380', 'pantograph name in config/pantographs or a YAML path', read_only=True)
+    dt: float = param_field(1e-3, 'plant time step', 's', 1e-5, 1e-2, read_only=True)
+    element_length: float = param_field(0.5, 'largest finite-element length of the catenary', 'm', 0.05, 10.0,
+                                        read_only=True)
+    unevenness_amplitude: float = param_field(0.0, 'contact-wire unevenness amplitude A of Eq. (26)', 'm', 0.0, 0.5,
+                                              read_only=True)
+    unevenness_wavelength: float = param_field(0.0, 'contact-wire unevenness wavelength of Eq. (26); 0 = none', 'm',
+                                               0.0, 10000.0, read_only=True)
+    control_period_steps: int = param_field(1, 'plant steps per control period m (control at steps k*m)', '', 1, 1000,
+                                            read_only=True)
+    seed: int = param_field(0, 'seed of the run (sensor noise: first child of SeedSequence(seed))', '', 0,
+                            2 ** 63 - 1, read_only=True)
+    control: bool = param_field(True, 'active control; false publishes 0 N each control step (passive)',
+                                read_only=True)
+    threshold: bool = param_field(False, 'threshold the command by Eq. (25) (u_s, u_h, u_l)', read_only=True)
+    catenary_stiffness: float = param_field(0.0, 'k_bar of the control model; 0 = span mean of the Eq. (9) fit of '
+                                                 'the line built from these parameters', 'N/m', 0.0, 1e6,
+                                            read_only=True)
+
+    def __post_init__(self):
+        if self.unevenness_amplitude > 0.0 and self.unevenness_wavelength <= 0.0:
+            raise PantoInputError('unevenness_wavelength must be > 0 m when unevenness_amplitude > 0 m')
+
+    @property
+    def control_dt_s(self):
+        return self.dt * self.control_period_steps
+
+    @property
+    def dt_ns(self):
+        return round(self.dt * 1e9)
+
+    def build_plant(self):
+        """The plant core these parameters describe (the estimator and controller build it for k_bar)."""
+        from panto_msgs_py.pantograph import load_pantograph
+        from panto_sim.params import PlantScenario, load_line
+        from panto_sim.plant import Plant
+        scenario = PlantScenario(speed_kmh=self.speed, spans=self.spans, dt_s=self.dt,
+                                 element_length_m=self.element_length,
+                                 unevenness_amplitude_m=self.unevenness_amplitude,
+                                 unevenness_wavelength_m=self.unevenness_wavelength)
+        return Plant(load_line(self.line), load_pantograph(self.pantograph), scenario)
+
+    def load_pantograph(self):
+        from panto_msgs_py.pantograph import load_pantograph
+        return load_pantograph(self.pantograph)
+
+    def catenary_stiffness_N_per_m(self):
+        """k_bar: the parameter when > 0, else the Eq. (9) fit on the plant built from these parameters."""
+        if self.catenary_stiffness > 0.0:
+            return float(self.catenary_stiffness)
+        from panto_sim.closed_loop import default_catenary_stiffness
+        return default_catenary_stiffness(self.build_plant())
+
+
+def check_dt_ns(params):
+    """dt must be a whole number of nanoseconds: stamps t_k = k * dt_ns are exact integers."""
+    dt_ns = params.dt_ns
+    if abs(dt_ns - params.dt * 1e9) > 1e-6 * max(1.0, dt_ns):
+        raise PantoInputError(f'dt={params.dt!r} s must be a whole number of nanoseconds')
+    return dt_ns
