@@ -1,12 +1,11 @@
 """Helpers for the node-graph tests: build nodes in an explicit Context, observe topics, spin to a condition."""
-import os
 
 import numpy as np
 import rclpy
 from rclpy.parameter import Parameter
 
 from panto_msgs_py import convert, stamps, topics
-from panto_msgs_py.ros_node import make_executor, spin_until
+from panto_msgs_py.ros_node import close_context, make_executor, open_context, spin_until
 from panto_msgs_py.ros_qos import qos_profile
 
 SCENARIO = {'line': 'beijing_tianjin', 'speed': 300.0, 'spans': 4, 'pantograph': 'dsa380', 'seed': 7}
@@ -60,8 +59,7 @@ class Graph:
         classes = {'plant': PlantNode, 'sensors': SensorNode, 'estimator': EstimatorNode,
                    'controller': ControllerNode}
         node_params = node_params or {}
-        self.context = rclpy.Context()
-        rclpy.init(context=self.context, domain_id=int(os.environ.get('ROS_DOMAIN_ID', '41')))
+        self.context = open_context()
         self.executor = make_executor(executor, self.context)
         self.observer = Observer(self.context)
         self.executor.add_node(self.observer.node)
@@ -89,4 +87,4 @@ class Graph:
             self.executor.remove_node(node)
             node.destroy_node()
         self.executor.shutdown()
-        rclpy.try_shutdown(context=self.context)
+        close_context(self.context)

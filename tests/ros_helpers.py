@@ -1,8 +1,7 @@
-"""Launch-free rclpy helpers for the recording and replay tests (ros2-tooling.md, section 6)."""
-import contextlib
-import os
-import time
+"""Launch-free rclpy helpers for the recording and replay tests (ros2-tooling.md, section 6).
 
+The Context and ``spin_until`` are the contract's: panto_msgs_py.ros_node.ros_context / spin_until.
+"""
 import numpy as np
 
 from panto_msgs_py import ros_convert
@@ -12,25 +11,6 @@ from panto_msgs_py.ros_qos import qos_profile
 LOOP_TOPICS = (T.CLOCK, T.PANTOGRAPH_STATE, T.CONTACT_FORCE, T.COLLECTOR_ACCELERATION, T.CONTACT_POINT,
                T.SUPPORT_UPLIFT, T.APPLIED_FORCE, T.DISPLACEMENT, T.ESTIMATOR_STATE, T.ACTUATOR_FORCE)
 DT_NS = 1_000_000
-
-
-@contextlib.contextmanager
-def ros_context():
-    import rclpy
-    context = rclpy.Context()
-    rclpy.init(context=context, domain_id=int(os.environ.get('ROS_DOMAIN_ID', '0')))
-    try:
-        yield context
-    finally:
-        if context.ok():
-            rclpy.shutdown(context=context)
-
-
-def spin_until(executor, condition, timeout_s, step_s=0.01):
-    deadline = time.monotonic() + timeout_s
-    while not condition() and time.monotonic() < deadline:
-        executor.spin_once(timeout_sec=step_s)
-    return condition()
 
 
 class StepPublisher:

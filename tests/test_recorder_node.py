@@ -10,9 +10,10 @@ import numpy as np
 import pytest
 
 from panto_msgs_py import topics as T
-from panto_msgs_py.ros_qos import qos_profile
 from panto_msgs_py.recording import read_metadata, read_run
-from ros_helpers import DT_NS, LOOP_TOPICS, StepPublisher, ros_context, spin_until
+from panto_msgs_py.ros_node import ros_context, spin_until
+from panto_msgs_py.ros_qos import qos_profile
+from ros_helpers import DT_NS, LOOP_TOPICS, StepPublisher
 
 pytestmark = pytest.mark.filterwarnings('ignore::DeprecationWarning')
 STEPS = 400
@@ -193,3 +194,41 @@ def test_plant_graph_ignores_the_recorder_and_waits_for_its_matches(tmp_path):
             executor.shutdown()
             for node in (plant, recorder, other):
                 node.destroy_node()
+
+
+@pytest.mark.parametrize('control', [True, False], ids=['controlled', 'passive'])
+def test_panto_run_carries_the_gain_the_controller_published(tmp_path, control):
+    """panto_run holds the controller's own (K, gamma), received on controller/gain (TRANSIENT_LOCAL:
+    the controller publishes it at start-up, before the recorder exists); a passive run has none."""
+    import json
+    import math
+
+    from rclpy.executors import SingleThreadedExecutor
+
+    from graph_testing import overrides
+    from panto_controller.controller_node import ControllerNode
+    gain_file = str(pathlib.Path(__file__).resolve().parents[1] / 'config' / 'gains' / 'beijing_tianjin_dsa380.yaml')
+    output = tmp_path / 'gain.mcap'
+    with ros_context() as context:
+        controller = ControllerNode(context=context, parameter_overrides=overrides(
+            {'gain_file': gain_file, 'control': control, 'spans': 4}))
+        recorder = _recorder(context, output, control=control)
+        executor = SingleThreadedExecutor(context=context)
+        executor.add_node(controller)
+        executor.add_node(recorder)
+        try:
+            if control:
+                assert spin_until(executor, lambda: recorder.gain is not None, 10.0)
+            else:
+                spin_until(executor, lambda: False, 0.5)
+        finally:
+            executor.shutdown()
+            recorder.destroy_node()
+            controller.destroy_node()
+    run = read_metadata(output)['panto_run']
+    if control:
+        assert len(controller.K) == 6 and math.isfinite(controller.gamma)
+        assert json.loads(run['controller_gain']) == [float(v) for v in controller.K]
+        assert float(run['controller_gamma']) == controller.gamma and run['control'] == 'on'
+    else:
+        assert run['controller_gain'] == '[]' and run['controller_gamma'] == 'nan' and run['control'] == 'off'

@@ -5,10 +5,10 @@ import numpy as np
 import pytest
 
 from panto_msgs_py import topics as T
-from panto_msgs_py.ros_qos import qos_profile
 from panto_msgs_py.recording import read_run
+from panto_msgs_py.ros_node import ros_context, spin_until
+from panto_msgs_py.ros_qos import qos_profile
 from panto_runs import SEED, SPANS, SPEED_KMH, offline_runs  # noqa: F401  (session fixture)
-from ros_helpers import ros_context, spin_until
 
 pytestmark = pytest.mark.filterwarnings('ignore::DeprecationWarning')
 

@@ -60,7 +60,8 @@ def test_text_output_and_single_run(offline_runs, tmp_path, capsys):
 
 
 def test_role_from_command_rms_without_metadata(offline_runs, tmp_path):
-    from panto_msgs_py.recording import RunRecorder, read_run
+    from panto_msgs_py.mcap_writer import RunRecorder
+    from panto_msgs_py.recording import read_run
     source = read_run(offline_runs.passive_path)
     bare = tmp_path / 'bare.mcap'
     with RunRecorder(bare) as recorder:          # the same messages, no panto_run metadata
@@ -79,7 +80,7 @@ def test_role_from_command_rms_without_metadata(offline_runs, tmp_path):
 
 
 def test_bad_input_is_one_line_and_exit_2(offline_runs, tmp_path, capsys):
-    from panto_msgs_py.recording import RunRecorder
+    from panto_msgs_py.mcap_writer import RunRecorder
     text = tmp_path / 'notes.mcap'
     text.write_text('not a recording\n')
     clock_only = tmp_path / 'clock_only.mcap'

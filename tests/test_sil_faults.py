@@ -89,9 +89,9 @@ class _KillSwitch:
         from rclpy.qos import QoSProfile, ReliabilityPolicy
 
         from panto_msgs_py import topics
+        from panto_msgs_py.ros_node import open_context
         self.t_kill_ns, self.t_ns, self.sensors = t_kill_ns, -1, None
-        self.context = rclpy.Context()
-        rclpy.init(context=self.context, domain_id=int(os.environ.get('ROS_DOMAIN_ID', '0')))
+        self.context = open_context()
         self.node = rclpy.create_node('kill_switch', context=self.context)
         spec = topics.TOPICS[topics.CLOCK]          # the newest tick only (as rclpy's TimeSource): no backlog
         self.node.create_subscription(spec.msg_class(), topics.CLOCK, self._on_clock,
@@ -107,7 +107,7 @@ class _KillSwitch:
 
     def run(self, sensors, timeout_s):
         """Spin until the sensors process is gone; returns the sim time seen last."""
-        import rclpy
+        from panto_msgs_py.ros_node import close_context
         self.sensors = sensors
         deadline = time.monotonic() + timeout_s
         try:
@@ -116,7 +116,7 @@ class _KillSwitch:
         finally:
             self.executor.shutdown()
             self.node.destroy_node()
-            rclpy.try_shutdown(context=self.context)
+            close_context(self.context)
         return self.t_ns
 
 

@@ -79,7 +79,7 @@ class EstimatorNode(Node):
                                        'missing_commands', 'buffer_overflows'))
         spec = topics.TOPICS[topics.ESTIMATOR_STATE]
         self._pub = self.create_publisher(spec.msg_class(), topics.ESTIMATOR_STATE, qos_profile(spec))
-        # raw CDR in and out (panto_msgs_py.wire); typed only for what the codecs do not take
+        # raw CDR in and out (panto_msgs_py.cdr); typed only for what the codecs do not take
         self._y_codec = cdr.JointStateCodec(self.names)
         self._u_codec = cdr.WrenchZCodec(topics.ACTUATOR_FRAME)
         self._x_codec = cdr.JointStateCodec(self.names, velocity=True)

@@ -24,7 +24,6 @@ import array
 import dataclasses
 import difflib
 import math
-import re
 import typing
 
 from panto_msgs_py.config import load_yaml_mapping

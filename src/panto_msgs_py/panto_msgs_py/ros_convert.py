@@ -24,6 +24,7 @@ from panto_msgs_py import topics
 from panto_msgs_py.convert import GAIN_LABEL_FORMAT
 from panto_msgs_py.stamps import ns_from_seconds, sec_nanosec_from_ns
 
+
 def stamp_from_ns(t_ns):
     """``builtin_interfaces/Time`` for integer nanoseconds; sec = floor(t / 1 s), 0 <= nanosec < 1e9."""
     sec, nanosec = sec_nanosec_from_ns(t_ns)

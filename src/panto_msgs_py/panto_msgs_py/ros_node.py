@@ -8,8 +8,12 @@
   then check ``argv``'s overrides against it (panto_msgs_py.param_overrides). The argv is passed
   explicitly: :func:`run_node` gives it to the node class as ``argv=``; a node built in-process
   (a test) passes none and skips the check.
+* :func:`ros_context` (with :func:`open_context` / :func:`close_context`): an explicit rclpy
+  Context for launch-free tests and in-process graphs, as rclpy's own tests do: created, init,
+  then shut down *and* destroyed (``Context.destroy``), so its rcl handle does not outlive it.
 * :func:`make_executor`, :func:`spin_until`, :func:`say`.
 """
+import contextlib
 import os
 import sys
 import time
@@ -38,6 +42,34 @@ def spin_until(executor, condition, timeout_s, step_s=0.01):
     while not condition() and time.monotonic() < deadline:
         executor.spin_once(timeout_sec=step_s)
     return condition()
+
+
+def open_context(domain_id=None):
+    """A new, initialised rclpy Context on ``domain_id`` (default ``$ROS_DOMAIN_ID``, else 0)."""
+    if domain_id is None:
+        domain_id = int(os.environ.get('ROS_DOMAIN_ID', '0'))
+    context = rclpy.Context()
+    rclpy.init(context=context, domain_id=domain_id)
+    return context
+
+
+def close_context(context):
+    """Shut ``context`` down (if still up) and destroy it."""
+    try:
+        if context.ok():
+            rclpy.shutdown(context=context)
+    finally:
+        context.destroy()
+
+
+@contextlib.contextmanager
+def ros_context(domain_id=None):
+    """``with ros_context() as context:``: :func:`open_context`, then :func:`close_context` at exit."""
+    context = open_context(domain_id)
+    try:
+        yield context
+    finally:
+        close_context(context)
 
 
 def make_executor(kind, context):

@@ -3,18 +3,14 @@ import os
 
 import pytest
 
+from panto_msgs_py.ros_node import ros_context as open_ros_context
+
 
 @pytest.fixture
 def ros_context():
-    rclpy = pytest.importorskip('rclpy')
     os.environ.setdefault('ROS_LOG_DIR', '/tmp/roslog')
-    context = rclpy.Context()
-    rclpy.init(context=context, domain_id=int(os.environ.get('ROS_DOMAIN_ID', '0')))
-    try:
+    with open_ros_context() as context:
         yield context
-    finally:
-        if context.ok():
-            rclpy.shutdown(context=context)
 
 
 @pytest.fixture

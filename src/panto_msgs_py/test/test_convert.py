@@ -2,8 +2,8 @@
 import numpy as np
 import pytest
 
-from panto_msgs_py import ros_convert, stamps
 from panto_msgs_py import convert as C
+from panto_msgs_py import ros_convert, stamps
 from panto_msgs_py.topics import joint_names
 
 

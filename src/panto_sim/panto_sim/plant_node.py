@@ -14,7 +14,7 @@ Lock-step protocol (``mode: lockstep``, the reference mode; m = ``control_period
 2. Publish step k: the pantograph state first (it starts the loop), then ``/clock`` = t_k, contact
    force, collector acceleration, contact point, support uplift and applied force (each of these
    only while someone subscribes, except ``/clock``), all stamped t_k = k * dt_ns. The loop's
-   messages go out and come in as CDR bytes (panto_msgs_py.wire), and the plant's own clock is set
+   messages go out and come in as CDR bytes (panto_msgs_py.cdr), and the plant's own clock is set
    from k (StampClock): no node of the loop but the controller's watchdog takes ``/clock``.
 3. If k is a control instant (k % m == 0) wait for the ``controller/actuator_force`` stamped
    exactly t_k; otherwise go on with the held command. Forces with other stamps are counted
@@ -142,7 +142,7 @@ class PlantNode(Node):
         }
         self.sim_clock = StampClock(self)   # the plant makes the time: no /clock subscription of its own
         spec = qos[topics.ACTUATOR_FORCE]
-        # raw: the force is read from the bytes (panto_msgs_py.wire), typed only when that fails
+        # raw: the force is read from the bytes (panto_msgs_py.cdr), typed only when that fails
         self._force_codec = cdr.WrenchZCodec(topics.ACTUATOR_FRAME)
         self.create_subscription(spec.msg_class(), topics.ACTUATOR_FORCE, self._on_force, qos_profile(spec),
                                  raw=True)

@@ -6,10 +6,9 @@ import struct
 import numpy as np
 import pytest
 
-from panto_msgs_py import ros_convert, stamps
-from panto_msgs_py import cdr as M
-from panto_msgs_py.topics import ACTUATOR_FRAME, joint_names
+from panto_msgs_py import cdr, ros_convert, stamps
 from panto_msgs_py.cdr import ClockCodec, JointStateCodec, WrenchZCodec
+from panto_msgs_py.topics import ACTUATOR_FRAME, joint_names
 
 NAMES = joint_names(3)
 T_NS = 3 * stamps.NS_PER_S + 7
@@ -28,7 +27,7 @@ def test_joint_state_codec_both_ways(velocity):
     position = np.array([0.1, -2e-300, 3.0])
     speed = np.array([4.0, 5.0, -6.5])[::-1] if velocity else None          # a strided view is fine
     data = codec.encode(T_NS, position, speed)
-    assert data == M.encode_joint_state(T_NS, NAMES, position, speed if velocity else ())
+    assert data == cdr.encode_joint_state(T_NS, NAMES, position, speed if velocity else ())
     msg = deserialize_message(data, JointState)
     assert msg.name == NAMES and list(msg.position) == list(position) and stamps.ns_from_stamp(msg.header.stamp) == T_NS
     for payload in (data, _typed(ros_convert.joint_state_from_arrays(ros_convert.stamp_from_ns(T_NS), NAMES, position, speed))):
@@ -62,12 +61,12 @@ def test_joint_state_codec_refuses_big_endian_and_short_payloads():
 def test_wrench_and_clock_codecs():
     codec = WrenchZCodec(ACTUATOR_FRAME)
     data = codec.encode(T_NS, -12.5)
-    assert data == M.encode_wrench_stamped(T_NS, ACTUATOR_FRAME, (0.0, 0.0, -12.5))
+    assert data == cdr.encode_wrench_stamped(T_NS, ACTUATOR_FRAME, (0.0, 0.0, -12.5))
     assert codec.decode(_typed(ros_convert.wrench_z_msg(ros_convert.stamp_from_ns(T_NS), ACTUATOR_FRAME, 3.25))) == (T_NS, 3.25)
     assert codec.decode(_typed(ros_convert.wrench_z_msg(ros_convert.stamp_from_ns(T_NS), 'collector', 3.25))) is None
     t_ns, force = codec.decode(codec.encode(T_NS, math.inf))           # the receivers refuse it themselves
     assert t_ns == T_NS and force == math.inf
-    assert ClockCodec().encode(T_NS) == M.encode_clock(T_NS)
+    assert ClockCodec().encode(T_NS) == cdr.encode_clock(T_NS)
     assert ClockCodec.decode(_typed(ros_convert.clock_msg(ros_convert.stamp_from_ns(T_NS)))) == T_NS
     assert ClockCodec.decode(b'\x00\x01') is None
     assert struct.unpack_from('<d', data, len(data) - 32)[0] == -12.5     # force.z, then the torque
