@@ -69,6 +69,8 @@ cat > "$tmp/flags.yaml" <<YAML
     control: $(bool "$control")
     threshold: $(bool "$threshold")
     control_period_steps: $period
+recorder:
+  ros__parameters:
     mode: $mode
 plant:
   ros__parameters:
