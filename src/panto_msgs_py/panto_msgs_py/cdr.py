@@ -192,7 +192,7 @@ def encode_joint_state(t_ns, names, position, velocity=(), effort=(), frame_id='
     """CDR of ``sensor_msgs/JointState`` (``velocity``/``effort`` empty or None: not sent)."""
     blocks = [_doubles(values) for values in (position, velocity, effort)]
     encoder = _joint_state(frame_id, tuple(map(str, names)), *(block.size for block in blocks))
-    return encoder.encode_blocks(t_ns, blocks)
+    return encoder.encode_blocks(t_ns, [block for block in blocks if block.size])   # empty: no value block
 
 
 def encode_wrench_stamped(t_ns, frame_id, force, torque=(0.0, 0.0, 0.0)):

@@ -18,6 +18,10 @@ def test_dynamic_encoder_writes_the_same_bytes_as_the_cdr_engine():
     state = {'header': {'stamp': {'sec': 0, 'nanosec': 5}, 'frame_id': ''}, 'name': ['a', 'bb'],
              'position': [0.5, -1.0], 'velocity': [], 'effort': []}
     assert dynamic_encoder('sensor_msgs/msg/JointState')(state) == cdr.encode_joint_state(5, ('a', 'bb'), [0.5, -1.0])
+    # an empty sequence between two filled ones (no velocity, but effort): each block at its own offset
+    state['effort'] = [3.0, 4.0]
+    assert dynamic_encoder('sensor_msgs/msg/JointState')(state) == cdr.encode_joint_state(
+        5, ('a', 'bb'), [0.5, -1.0], (), [3.0, 4.0])
 
 
 def test_message_to_dict_turns_byte_fields_into_ints():
