@@ -20,6 +20,7 @@ from panto_msgs_py.ros_clock import parameter_overrides
 
 _INT64_MIN, _INT64_MAX = -2 ** 63, 2 ** 63 - 1
 
+
 def _descriptor(spec):
     meta = spec.meta
     description = f'{meta.description} [{meta.unit}]' if meta.unit else meta.description

@@ -390,3 +390,21 @@ def test_live_raw_bytes_and_type_hashes_match(make_node, ros_context):
         [info] = node.get_publishers_info_by_topic('/' + name)
         assert str(info.topic_type_hash) == msgdefs.type_hash(TOPICS[name].msg_type)
     assert cdr.leading_stamp_ns(received[topics.PANTOGRAPH_STATE]) == 1_000_000_123
+
+
+def test_step_groups_for_replay(tmp_path):
+    from panto_msgs_py.recording import step_groups
+    path = tmp_path / 'groups.mcap'
+    with RunRecorder(path) as recorder:
+        recorder.write_gain(0, [1.0, 2.0], 0.5)
+        for k in range(3):
+            recorder.write_clock(k * DT_NS)
+            recorder.write_wrench_z(topics.CONTACT_FORCE, k * DT_NS, float(k))
+            recorder.write_joint_state(topics.DISPLACEMENT, k * DT_NS, NAMES, [k, k, k])
+    one_shot, groups = step_groups(path)
+    assert one_shot == [(topics.CONTROLLER_GAIN, cdr.encode_float64_multi_array([('K[2],gamma', 3, 3)],
+                                                                                [1.0, 2.0, 0.5]))]
+    assert [t for t, _ in groups] == [0, DT_NS, 2 * DT_NS]            # the recorded /clock is left out
+    assert groups[2][1] == [(topics.CONTACT_FORCE, cdr.encode_wrench_stamped(2 * DT_NS, 'collector', (0.0, 0.0, 2.0))),
+                            (topics.DISPLACEMENT, cdr.encode_joint_state(2 * DT_NS, NAMES, [2.0, 2.0, 2.0]))]
+    assert step_groups(path, [topics.DISPLACEMENT])[1][0][1] == [groups[0][1][1]]
