@@ -41,7 +41,7 @@ def ring_member(index, loops, executor_kind):
 
     from panto_msgs_py.qos import CONTROL_LOOP
     from panto_msgs_py.ros_node import make_executor
-    from panto_msgs_py.ros_qos import qos_profile
+    from panto_msgs_py.ros_topics import qos_profile
     rclpy.init()
     node = rclpy.create_node(f'ring{index}')
     qos = qos_profile(CONTROL_LOOP)

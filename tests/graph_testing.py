@@ -6,7 +6,7 @@ from rclpy.parameter import Parameter
 
 from panto_msgs_py import convert, stamps, topics
 from panto_msgs_py.ros_node import close_context, make_executor, open_context, spin_until
-from panto_msgs_py.ros_qos import qos_profile
+from panto_msgs_py.ros_topics import msg_class, qos_profile
 
 SCENARIO = {'line': 'beijing_tianjin', 'speed': 300.0, 'spans': 4, 'pantograph': 'dsa380', 'seed': 7}
 
@@ -25,10 +25,10 @@ class Observer:
         self.diagnostics = {}
         for name in self.data:
             spec = topics.TOPICS[name]
-            self.node.create_subscription(spec.msg_class(), name, lambda msg, n=name: self._on(n, msg),
+            self.node.create_subscription(msg_class(spec), name, lambda msg, n=name: self._on(n, msg),
                                           qos_profile(spec))
         spec = topics.TOPICS[topics.DIAGNOSTICS]
-        self.node.create_subscription(spec.msg_class(), topics.DIAGNOSTICS, self._on_diag, qos_profile(spec))
+        self.node.create_subscription(msg_class(spec), topics.DIAGNOSTICS, self._on_diag, qos_profile(spec))
 
     def _on(self, name, msg):
         t = stamps.ns_from_stamp(msg.header.stamp)

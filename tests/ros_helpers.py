@@ -6,7 +6,7 @@ import numpy as np
 
 from panto_msgs_py import ros_convert
 from panto_msgs_py import topics as T
-from panto_msgs_py.ros_qos import qos_profile
+from panto_msgs_py.ros_topics import msg_class, qos_profile
 
 LOOP_TOPICS = (T.CLOCK, T.PANTOGRAPH_STATE, T.CONTACT_FORCE, T.COLLECTOR_ACCELERATION, T.CONTACT_POINT,
                T.SUPPORT_UPLIFT, T.APPLIED_FORCE, T.DISPLACEMENT, T.ESTIMATOR_STATE, T.ACTUATOR_FORCE)
@@ -18,7 +18,7 @@ class StepPublisher:
 
     def __init__(self, node):
         self.node = node
-        self.pubs = {name: node.create_publisher(T.TOPICS[name].msg_class(), name, qos_profile(T.TOPICS[name]))
+        self.pubs = {name: node.create_publisher(msg_class(T.TOPICS[name]), name, qos_profile(T.TOPICS[name]))
                      for name in LOOP_TOPICS + (T.CONTROLLER_GAIN,)}
         self.names = T.joint_names(3)
         self.supports = T.support_names(5)

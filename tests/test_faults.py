@@ -8,14 +8,14 @@ import rclpy
 from graph_testing import SCENARIO, Graph, overrides
 from panto_msgs_py import ros_convert, stamps, topics
 from panto_msgs_py.ros_node import spin_until
-from panto_msgs_py.ros_qos import qos_profile
+from panto_msgs_py.ros_topics import msg_class, qos_profile
 
 SHORT = dict(SCENARIO, distance_m=30.0)     # 360 steps
 
 
 def _publisher(graph, name):
     spec = topics.TOPICS[name]
-    return graph.observer.node.create_publisher(spec.msg_class(), name, qos_profile(spec))
+    return graph.observer.node.create_publisher(msg_class(spec), name, qos_profile(spec))
 
 
 def test_malformed_inputs_are_dropped_and_counted():
@@ -55,7 +55,7 @@ class _FakeController:
         self.pub = _publisher(graph, topics.ACTUATOR_FORCE)
         self.nan_step = nan_step
         spec = topics.TOPICS[topics.PANTOGRAPH_STATE]
-        graph.observer.node.create_subscription(spec.msg_class(), topics.PANTOGRAPH_STATE, self._on,
+        graph.observer.node.create_subscription(msg_class(spec), topics.PANTOGRAPH_STATE, self._on,
                                                 qos_profile(spec))
 
     def _on(self, msg):

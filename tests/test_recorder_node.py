@@ -12,7 +12,7 @@ import pytest
 from panto_msgs_py import topics as T
 from panto_msgs_py.recording import read_metadata, read_run
 from panto_msgs_py.ros_node import ros_context, spin_until
-from panto_msgs_py.ros_qos import qos_profile
+from panto_msgs_py.ros_topics import msg_class, qos_profile
 from ros_helpers import DT_NS, LOOP_TOPICS, StepPublisher
 
 pytestmark = pytest.mark.filterwarnings('ignore::DeprecationWarning')
@@ -183,10 +183,10 @@ def test_plant_graph_ignores_the_recorder_and_waits_for_its_matches(tmp_path):
             # the other three writers and the loop's readers: the recorder reports 0, the plant starts
             for name in (T.DISPLACEMENT, T.ESTIMATOR_STATE, T.ACTUATOR_FORCE):
                 spec = T.TOPICS[name]
-                other.create_publisher(spec.msg_class(), name, qos_profile(spec))
+                other.create_publisher(msg_class(spec), name, qos_profile(spec))
             for name in (T.PANTOGRAPH_STATE, T.DISPLACEMENT, T.ESTIMATOR_STATE, T.ACTUATOR_FORCE):
                 spec = T.TOPICS[name]
-                other.create_subscription(spec.msg_class(), name, lambda msg: None, qos_profile(spec))
+                other.create_subscription(msg_class(spec), name, lambda msg: None, qos_profile(spec))
             assert spin_until(executor, lambda: plant.phase != 'graph', 10.0), plant.graph_missing()
             assert recorder.unmatched_loop_topics == 0 and plant.recorder_unmatched == 0
             assert plant._recorder_status_sub is None      # no /diagnostics callbacks once running

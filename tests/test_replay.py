@@ -7,7 +7,7 @@ import pytest
 from panto_msgs_py import topics as T
 from panto_msgs_py.recording import read_run
 from panto_msgs_py.ros_node import ros_context, spin_until
-from panto_msgs_py.ros_qos import qos_profile
+from panto_msgs_py.ros_topics import msg_class, qos_profile
 from panto_runs import SEED, SPANS, SPEED_KMH, offline_runs  # noqa: F401  (session fixture)
 
 pytestmark = pytest.mark.filterwarnings('ignore::DeprecationWarning')
@@ -27,7 +27,7 @@ class Listener:
     def __init__(self, node, topic):
         spec = T.TOPICS[topic]
         self.rows = []
-        node.create_subscription(spec.msg_class(), topic, self._on, qos_profile(spec))
+        node.create_subscription(msg_class(spec), topic, self._on, qos_profile(spec))
 
     def _on(self, msg):
         from panto_msgs_py.convert import arrays_from_joint_state
@@ -90,10 +90,10 @@ def test_rate_mode_keeps_the_recorded_timeline_and_clock(offline_runs, tmp_path)
         probe = rclpy.create_node('probe', context=context)
         forces, clocks = [], []
         spec = T.TOPICS[T.CONTACT_FORCE]
-        probe.create_subscription(spec.msg_class(), T.CONTACT_FORCE, lambda m: forces.append(m.wrench.force.z),
+        probe.create_subscription(msg_class(spec), T.CONTACT_FORCE, lambda m: forces.append(m.wrench.force.z),
                                   qos_profile(spec))
         spec = T.TOPICS[T.CLOCK]
-        probe.create_subscription(spec.msg_class(), T.CLOCK, lambda m: clocks.append(m.clock.sec * 10 ** 9 +
+        probe.create_subscription(msg_class(spec), T.CLOCK, lambda m: clocks.append(m.clock.sec * 10 ** 9 +
                                                                                       m.clock.nanosec),
                                   qos_profile(spec))
         executor = SingleThreadedExecutor(context=context)

@@ -90,11 +90,12 @@ class _KillSwitch:
 
         from panto_msgs_py import topics
         from panto_msgs_py.ros_node import open_context
+        from panto_msgs_py.ros_topics import msg_class
         self.t_kill_ns, self.t_ns, self.sensors = t_kill_ns, -1, None
         self.context = open_context()
         self.node = rclpy.create_node('kill_switch', context=self.context)
         spec = topics.TOPICS[topics.CLOCK]          # the newest tick only (as rclpy's TimeSource): no backlog
-        self.node.create_subscription(spec.msg_class(), topics.CLOCK, self._on_clock,
+        self.node.create_subscription(msg_class(spec), topics.CLOCK, self._on_clock,
                                       QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT))
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)

@@ -25,7 +25,7 @@ from panto_msgs_py.ros_clock import default_use_sim_time, StampClock
 from panto_msgs_py.ros_convert import deserialize
 from panto_msgs_py.ros_diagnostics import Diagnostics
 from panto_msgs_py.ros_node import declare_node_parameters, run_node, say
-from panto_msgs_py.ros_qos import qos_profile
+from panto_msgs_py.ros_topics import msg_class, qos_profile
 from panto_msgs_py.scenario_params import check_dt_ns, ScenarioParameters
 from panto_msgs_py.param_schema import param_field
 
@@ -113,20 +113,20 @@ class ControllerNode(Node):
         self.commands = 0
         self.diag = Diagnostics(self, ('malformed_estimates', 'late_estimates', 'stale_commands', 'stale_episodes'))
         spec = topics.TOPICS[topics.ACTUATOR_FORCE]
-        self._pub = self.create_publisher(spec.msg_class(), topics.ACTUATOR_FORCE, qos_profile(spec))
+        self._pub = self.create_publisher(msg_class(spec), topics.ACTUATOR_FORCE, qos_profile(spec))
         self._u_codec = cdr.WrenchZCodec(topics.ACTUATOR_FRAME)             # raw CDR in and out
         self._x_codec = cdr.JointStateCodec(self.names, velocity=True)
         # its own /clock subscription (the watchdog) sets the node's clock: rclpy's second one would be waste
         self.sim_clock = StampClock(self)
         spec = topics.TOPICS[topics.CONTROLLER_GAIN]
-        self._gain_pub = self.create_publisher(spec.msg_class(), topics.CONTROLLER_GAIN, qos_profile(spec))
+        self._gain_pub = self.create_publisher(msg_class(spec), topics.CONTROLLER_GAIN, qos_profile(spec))
         if self.K:
             self._gain_pub.publish(ros_convert.gain_msg(self.K, self.gamma))
             self.get_logger().info(f'gain K = {np.round(self.K, 3).tolist()}, gamma = {self.gamma:.4g}')
         spec = topics.TOPICS[topics.CLOCK]
-        self.create_subscription(spec.msg_class(), topics.CLOCK, self._on_clock, qos_profile(spec), raw=True)
+        self.create_subscription(msg_class(spec), topics.CLOCK, self._on_clock, qos_profile(spec), raw=True)
         spec = topics.TOPICS[topics.ESTIMATOR_STATE]
-        self.create_subscription(spec.msg_class(), topics.ESTIMATOR_STATE, self._on_estimate, qos_profile(spec),
+        self.create_subscription(msg_class(spec), topics.ESTIMATOR_STATE, self._on_estimate, qos_profile(spec),
                                  raw=True)
 
     def _answer(self, t_ns, force):

@@ -23,7 +23,7 @@ from panto_msgs_py.ros_clock import default_use_sim_time, StampClock, steady_clo
 from panto_msgs_py.ros_convert import deserialize
 from panto_msgs_py.ros_diagnostics import Diagnostics
 from panto_msgs_py.ros_node import declare_node_parameters, run_node, say
-from panto_msgs_py.ros_qos import qos_profile
+from panto_msgs_py.ros_topics import msg_class, qos_profile
 from panto_msgs_py.scenario_params import check_dt_ns, ScenarioParameters
 from panto_msgs_py.param_schema import param_field
 
@@ -78,17 +78,17 @@ class EstimatorNode(Node):
         self.diag = Diagnostics(self, ('malformed_measurements', 'malformed_commands', 'out_of_order_measurements',
                                        'missing_commands', 'buffer_overflows'))
         spec = topics.TOPICS[topics.ESTIMATOR_STATE]
-        self._pub = self.create_publisher(spec.msg_class(), topics.ESTIMATOR_STATE, qos_profile(spec))
+        self._pub = self.create_publisher(msg_class(spec), topics.ESTIMATOR_STATE, qos_profile(spec))
         # raw CDR in and out (panto_msgs_py.cdr); typed only for what the codecs do not take
         self._y_codec = cdr.JointStateCodec(self.names)
         self._u_codec = cdr.WrenchZCodec(topics.ACTUATOR_FRAME)
         self._x_codec = cdr.JointStateCodec(self.names, velocity=True)
         self.sim_clock = StampClock(self)     # sim time from the inputs' stamps, not from /clock
         spec = topics.TOPICS[topics.DISPLACEMENT]
-        self.create_subscription(spec.msg_class(), topics.DISPLACEMENT, self._on_measurement, qos_profile(spec),
+        self.create_subscription(msg_class(spec), topics.DISPLACEMENT, self._on_measurement, qos_profile(spec),
                                  raw=True)
         spec = topics.TOPICS[topics.ACTUATOR_FORCE]
-        self.create_subscription(spec.msg_class(), topics.ACTUATOR_FORCE, self._on_command, qos_profile(spec),
+        self.create_subscription(msg_class(spec), topics.ACTUATOR_FORCE, self._on_command, qos_profile(spec),
                                  raw=True)
         self._timer = self.create_timer(0.02, self._process, clock=steady_clock())
 

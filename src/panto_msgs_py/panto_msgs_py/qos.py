@@ -9,7 +9,7 @@ Three profiles cover every topic (shared/notes/ros2-tooling.md, sections 4-5):
 * ``CLOCK``: RELIABLE, KEEP_LAST 100, VOLATILE. rclpy's TimeSource subscribes BEST_EFFORT depth 1,
   which is compatible with a reliable publisher; a reliable recorder still gets every tick.
 
-panto_msgs_py.ros_qos.qos_profile builds the ``rclpy.qos.QoSProfile``;
+panto_msgs_py.ros_topics.qos_profile builds the ``rclpy.qos.QoSProfile``;
 :func:`offered_qos_profiles_yaml` gives the string rosbag2 (metadata version 9, Jazzy) stores in
 the MCAP channel metadata ``offered_qos_profiles``.
 """

@@ -22,6 +22,7 @@ from std_msgs.msg import Float64MultiArray, Header, MultiArrayDimension
 
 from panto_msgs_py import topics
 from panto_msgs_py.convert import GAIN_LABEL_FORMAT
+from panto_msgs_py.ros_topics import msg_class
 from panto_msgs_py.stamps import ns_from_seconds, sec_nanosec_from_ns
 
 
@@ -197,4 +198,4 @@ class PointWriter:
 
 def deserialize(data, topic):
     """The typed message of a raw sample on a contract topic (the slow path after a codec said no)."""
-    return deserialize_message(data, topics.TOPICS[topic].msg_class())
+    return deserialize_message(data, msg_class(topics.TOPICS[topic]))

@@ -2,7 +2,7 @@
 from panto_msgs_py import topics
 from panto_msgs_py.ros_clock import steady_clock
 from panto_msgs_py.ros_convert import diagnostic_counts_msg
-from panto_msgs_py.ros_qos import qos_profile
+from panto_msgs_py.ros_topics import msg_class, qos_profile
 
 
 class Diagnostics:
@@ -14,7 +14,7 @@ class Diagnostics:
         self.counts = {key: 0 for key in keys}
         self.message = ''
         self._spec = topics.TOPICS[topics.DIAGNOSTICS]
-        self._pub = node.create_publisher(self._spec.msg_class(), topics.DIAGNOSTICS, qos_profile(self._spec))
+        self._pub = node.create_publisher(msg_class(self._spec), topics.DIAGNOSTICS, qos_profile(self._spec))
         self._logged = set()
         self._dirty = False
         self._timer = node.create_timer(report_every_s, self.publish, clock=steady_clock())

@@ -10,7 +10,6 @@ lower_frame`` and any other count ``mass_1 ... mass_n`` (1-based, as in the pape
 are ``support_<i>`` with i the 0-based mast index along the line (support i at x = i * span).
 """
 import dataclasses
-import importlib
 
 from panto_msgs_py import qos as _qos
 from panto_msgs_py.qos import QosSpec
@@ -55,10 +54,6 @@ class TopicSpec:
     @property
     def type_name(self):
         return self.msg_type.split('/')[-1]
-
-    def msg_class(self):
-        """The generated Python message class (imports the message package, not rclpy)."""
-        return getattr(importlib.import_module(f'{self.package}.msg'), self.type_name)
 
     def resolved(self, namespace='/'):
         """The fully qualified name under ``namespace`` (what a recorder or Foxglove sees)."""

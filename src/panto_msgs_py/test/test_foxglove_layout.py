@@ -3,6 +3,7 @@ import json
 import re
 from pathlib import Path
 
+from panto_msgs_py.ros_topics import msg_class
 from panto_msgs_py.topics import TOPICS, resolve_topic_name
 
 LAYOUT = Path(__file__).resolve().parents[3] / 'config' / 'foxglove_layout.json'
@@ -44,7 +45,7 @@ def test_layout_panels_and_paths():
             match = _PATH_RE.match(path['value'])
             assert match, path['value']
             spec = by_resolved[match['topic']]
-            _check_field_path(spec.msg_class()(), match['fields'])
+            _check_field_path(msg_class(spec)(), match['fields'])
             plotted.add(path['value'])
     assert {'/plant/contact_force.wrench.force.z', '/plant/collector_acceleration.accel.linear.z',
             '/controller/actuator_force.wrench.force.z', '/plant/applied_force.wrench.force.z',

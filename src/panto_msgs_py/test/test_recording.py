@@ -16,7 +16,7 @@ from panto_msgs_py import cdr, mcap_writer, msgdefs, recording, ros_convert, run
 from panto_msgs_py.mcap_dynamic import dynamic_encoder
 from panto_msgs_py.mcap_writer import RunRecorder
 from panto_msgs_py.recording import read_metadata, read_run
-from panto_msgs_py.ros_qos import qos_profile
+from panto_msgs_py.ros_topics import msg_class, qos_profile
 from panto_msgs_py.topics import TOPICS
 
 NAMES = topics.joint_names(3)
@@ -372,8 +372,8 @@ def test_live_raw_bytes_and_type_hashes_match(make_node, ros_context):
     publishers = []
     for name, message, _ in cases:
         spec = TOPICS[name]
-        publishers.append(node.create_publisher(spec.msg_class(), name, qos_profile(spec)))
-        node.create_subscription(spec.msg_class(), name, lambda data, name=name: received.setdefault(name, data),
+        publishers.append(node.create_publisher(msg_class(spec), name, qos_profile(spec)))
+        node.create_subscription(msg_class(spec), name, lambda data, name=name: received.setdefault(name, data),
                                  qos_profile(spec), raw=True)
     executor = SingleThreadedExecutor(context=ros_context)
     executor.add_node(node)

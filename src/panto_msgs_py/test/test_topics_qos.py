@@ -2,7 +2,7 @@
 import pytest
 
 from panto_msgs_py import qos, topics
-from panto_msgs_py.ros_qos import qos_profile
+from panto_msgs_py.ros_topics import msg_class, qos_profile
 from panto_msgs_py.topics import TOPICS
 
 
@@ -29,7 +29,7 @@ def test_table_holds_every_topic_with_its_type():
         assert spec.producer in ('plant', 'sensors', 'estimator', 'controller', 'any')
         assert spec.description
         # The message class is importable without rclpy.init and is the declared type.
-        cls = spec.msg_class()
+        cls = msg_class(spec)
         assert f'{cls.__module__.split(".")[0]}/msg/{cls.__name__}' == spec.msg_type
 
 

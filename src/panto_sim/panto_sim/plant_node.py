@@ -44,7 +44,7 @@ from panto_msgs_py.ros_clock import default_use_sim_time, StampClock, steady_clo
 from panto_msgs_py.ros_convert import deserialize
 from panto_msgs_py.ros_diagnostics import Diagnostics
 from panto_msgs_py.ros_node import declare_node_parameters, run_node, say
-from panto_msgs_py.ros_qos import qos_profile
+from panto_msgs_py.ros_topics import msg_class, qos_profile
 from panto_msgs_py.scenario_params import EXIT_FAILURE, RECORDER_NODE, check_dt_ns, ScenarioParameters
 from panto_msgs_py.param_schema import param_field
 from panto_sim.plant import PlantDivergedError
@@ -129,7 +129,7 @@ class PlantNode(Node):
         self._pub = {}
         for name in PLANT_TOPICS:
             spec = qos[name]
-            self._pub[name] = self.create_publisher(spec.msg_class(), name, qos_profile(spec))
+            self._pub[name] = self.create_publisher(msg_class(spec), name, qos_profile(spec))
         self._state_codec = cdr.JointStateCodec(self.names, velocity=True)   # the loop's message: raw CDR
         self._clock_codec = cdr.ClockCodec()
         # the other outputs: one message object per topic, refilled each step (convert's writers)
@@ -144,13 +144,13 @@ class PlantNode(Node):
         spec = qos[topics.ACTUATOR_FORCE]
         # raw: the force is read from the bytes (panto_msgs_py.cdr), typed only when that fails
         self._force_codec = cdr.WrenchZCodec(topics.ACTUATOR_FRAME)
-        self.create_subscription(spec.msg_class(), topics.ACTUATOR_FORCE, self._on_force, qos_profile(spec),
+        self.create_subscription(msg_class(spec), topics.ACTUATOR_FORCE, self._on_force, qos_profile(spec),
                                  raw=True)
         self.recorder_unmatched = None       # the recorder's unmatched_loop_topics (wait_for_recorder)
         self._recorder_status_sub = None
         if p.wait_for_recorder:
             spec = qos[topics.DIAGNOSTICS]
-            self._recorder_status_sub = self.create_subscription(spec.msg_class(), topics.DIAGNOSTICS,
+            self._recorder_status_sub = self.create_subscription(msg_class(spec), topics.DIAGNOSTICS,
                                                                  self._on_diagnostics, qos_profile(spec))
 
         self.state = plant.initial_state()

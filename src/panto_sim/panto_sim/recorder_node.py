@@ -51,7 +51,7 @@ from panto_msgs_py.param_schema import REQUIRED, param_field
 from panto_msgs_py.ros_clock import StampClock, default_use_sim_time, steady_clock
 from panto_msgs_py.ros_convert import diagnostic_counts_msg
 from panto_msgs_py.ros_node import declare_node_parameters, run_node
-from panto_msgs_py.ros_qos import qos_profile
+from panto_msgs_py.ros_topics import msg_class, qos_profile
 from panto_msgs_py.ros_signals import close_recorder_on_signals
 from panto_msgs_py.run_metadata import RUN_END_METADATA_NAME, RUN_METADATA_NAME, build_run_metadata
 from panto_msgs_py.scenario_params import RECORDER_NODE, ScenarioParameters
@@ -140,14 +140,14 @@ class RecorderNode(Node):
         for name in wanted:
             spec = topics.topic_spec(name)
             callback = self._on_gain if spec.name == topics.CONTROLLER_GAIN else self._writer_for(spec.name)
-            self._raw_subscriptions.append(self.create_subscription(spec.msg_class(), spec.name, callback,
+            self._raw_subscriptions.append(self.create_subscription(msg_class(spec), spec.name, callback,
                                                                 qos_profile(spec), raw=True))
         self.topics = [topics.topic_spec(name).name for name in wanted]
         self._loop_subscriptions = [sub for sub, name in zip(self._raw_subscriptions, self.topics)
                                     if name != topics.DIAGNOSTICS and topics.TOPICS[name].qos.durability == 'volatile']
         self.unmatched_loop_topics = None
         spec = topics.TOPICS[topics.DIAGNOSTICS]
-        self._status_pub = self.create_publisher(spec.msg_class(), topics.DIAGNOSTICS, qos_profile(spec))
+        self._status_pub = self.create_publisher(msg_class(spec), topics.DIAGNOSTICS, qos_profile(spec))
         self._match_timer = self.create_timer(0.05, self._check_matched, clock=steady_clock())
         self._status_timer = self.create_timer(1.0, self._repeat_status, clock=steady_clock())
         self._flush_timer = self.create_timer(p.flush_period_s, self.recorder.flush, clock=steady_clock())

@@ -34,7 +34,7 @@ from panto_msgs_py.errors import PantoInputError
 from panto_msgs_py.param_schema import REQUIRED, param_field
 from panto_msgs_py.recording import step_groups
 from panto_msgs_py.ros_node import declare_node_parameters, run_node
-from panto_msgs_py.ros_qos import qos_profile
+from panto_msgs_py.ros_topics import msg_class, qos_profile
 
 
 @dataclasses.dataclass(frozen=True)
@@ -82,13 +82,13 @@ class ReplayNode(Node):
         self._pubs = {}
         for name in sorted(names) + ([topics.CLOCK] if p.clock else []):
             spec = topics.topic_spec(name)
-            self._pubs[spec.name] = self.create_publisher(spec.msg_class(), spec.name, qos_profile(spec))
+            self._pubs[spec.name] = self.create_publisher(msg_class(spec), spec.name, qos_profile(spec))
         self.wait_for = topics.topic_spec(p.wait_for).name if p.wait_for else None
         self.wait_after = topics.topic_spec(p.wait_after).name if p.wait_after else None
         self.answered_ns = -1
         if self.wait_for:
             spec = topics.topic_spec(self.wait_for)
-            self.create_subscription(spec.msg_class(), spec.name, self._on_answer, qos_profile(spec), raw=True)
+            self.create_subscription(msg_class(spec), spec.name, self._on_answer, qos_profile(spec), raw=True)
         self.index = 0
         self.last_group_size = 0
         self.published = 0

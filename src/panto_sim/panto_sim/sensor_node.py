@@ -17,7 +17,7 @@ from panto_msgs_py.ros_clock import default_use_sim_time, StampClock
 from panto_msgs_py.ros_convert import deserialize
 from panto_msgs_py.ros_diagnostics import Diagnostics
 from panto_msgs_py.ros_node import declare_node_parameters, run_node, say
-from panto_msgs_py.ros_qos import qos_profile
+from panto_msgs_py.ros_topics import msg_class, qos_profile
 from panto_msgs_py.scenario_params import check_dt_ns, ScenarioParameters
 from panto_msgs_py.param_schema import param_field
 
@@ -53,12 +53,12 @@ class SensorNode(Node):
         self.measured = 0
         self.diag = Diagnostics(self, ('malformed_states', 'out_of_order_states'))
         spec = topics.TOPICS[topics.DISPLACEMENT]
-        self._pub = self.create_publisher(spec.msg_class(), topics.DISPLACEMENT, qos_profile(spec))
+        self._pub = self.create_publisher(msg_class(spec), topics.DISPLACEMENT, qos_profile(spec))
         self._state_codec = cdr.JointStateCodec(self.names, velocity=True)   # raw CDR in and out
         self._y_codec = cdr.JointStateCodec(self.names)
         self.sim_clock = StampClock(self)     # sim time from the states' stamps, not from /clock
         spec = topics.TOPICS[topics.PANTOGRAPH_STATE]
-        self.create_subscription(spec.msg_class(), topics.PANTOGRAPH_STATE, self._on_state, qos_profile(spec),
+        self.create_subscription(msg_class(spec), topics.PANTOGRAPH_STATE, self._on_state, qos_profile(spec),
                                  raw=True)
 
     def _on_state(self, data):
