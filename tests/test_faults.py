@@ -7,7 +7,6 @@ import rclpy
 
 from graph_testing import SCENARIO, Graph, overrides
 from panto_msgs_py import ros_convert, stamps, topics
-from panto_msgs_py.ros_node import spin_until
 from panto_msgs_py.ros_topics import msg_class, qos_profile
 
 SHORT = dict(SCENARIO, distance_m=30.0)     # 360 steps
