@@ -17,7 +17,8 @@
     seed: 0
     control: true
     threshold: false
-    catenary_stiffness: 0.0
+    # k_bar of Beijing-Tianjin (N/m): config/stiffness/beijing_tianjin.yaml; run_sil.sh sets it for --line
+    catenary_stiffness: 4274.013968362923
 plant:
   ros__parameters:
     mode: lockstep

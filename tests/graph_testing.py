@@ -1,12 +1,12 @@
 """Helpers for the node-graph tests: build nodes in an explicit Context, observe topics, spin to a condition."""
-import os
 
 import numpy as np
 import rclpy
 from rclpy.parameter import Parameter
 
-from panto_msgs_py import convert, topics
-from panto_msgs_py.node_support import make_executor, spin_until
+from panto_msgs_py import convert, stamps, topics
+from panto_msgs_py.ros_node import close_context, make_executor, open_context, spin_until
+from panto_msgs_py.ros_topics import msg_class, qos_profile
 from panto_sim.workbench import Scenario
 from panto_sim.workbench.design import catenary_stiffness
 
@@ -29,13 +29,13 @@ class Observer:
         self.diagnostics = {}
         for name in self.data:
             spec = topics.TOPICS[name]
-            self.node.create_subscription(spec.msg_class(), name, lambda msg, n=name: self._on(n, msg),
-                                          spec.qos_profile())
+            self.node.create_subscription(msg_class(spec), name, lambda msg, n=name: self._on(n, msg),
+                                          qos_profile(spec))
         spec = topics.TOPICS[topics.DIAGNOSTICS]
-        self.node.create_subscription(spec.msg_class(), topics.DIAGNOSTICS, self._on_diag, spec.qos_profile())
+        self.node.create_subscription(msg_class(spec), topics.DIAGNOSTICS, self._on_diag, qos_profile(spec))
 
     def _on(self, name, msg):
-        t = convert.ns_from_stamp(msg.header.stamp)
+        t = stamps.ns_from_stamp(msg.header.stamp)
         if hasattr(msg, 'wrench'):
             value = msg.wrench.force.z
         elif len(msg.velocity):
@@ -63,8 +63,7 @@ class Graph:
         classes = {'plant': PlantNode, 'sensors': SensorNode, 'estimator': EstimatorNode,
                    'controller': ControllerNode}
         node_params = node_params or {}
-        self.context = rclpy.Context()
-        rclpy.init(context=self.context, domain_id=int(os.environ.get('ROS_DOMAIN_ID', '41')))
+        self.context = open_context()
         self.executor = make_executor(executor, self.context)
         self.observer = Observer(self.context)
         self.executor.add_node(self.observer.node)
@@ -92,4 +91,4 @@ class Graph:
             self.executor.remove_node(node)
             node.destroy_node()
         self.executor.shutdown()
-        rclpy.try_shutdown(context=self.context)
+        close_context(self.context)

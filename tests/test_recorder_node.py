@@ -11,7 +11,9 @@ import pytest
 
 from panto_msgs_py import topics as T
 from panto_msgs_py.recording import read_metadata, read_run
-from ros_helpers import DT_NS, LOOP_TOPICS, StepPublisher, ros_context, spin_until
+from panto_msgs_py.ros_node import ros_context, spin_until
+from panto_msgs_py.ros_topics import msg_class, qos_profile
+from ros_helpers import DT_NS, LOOP_TOPICS, StepPublisher
 
 pytestmark = pytest.mark.filterwarnings('ignore::DeprecationWarning')
 STEPS = 400
@@ -181,10 +183,10 @@ def test_plant_graph_ignores_the_recorder_and_waits_for_its_matches(tmp_path):
             # the other three writers and the loop's readers: the recorder reports 0, the plant starts
             for name in (T.DISPLACEMENT, T.ESTIMATOR_STATE, T.ACTUATOR_FORCE):
                 spec = T.TOPICS[name]
-                other.create_publisher(spec.msg_class(), name, spec.qos_profile())
+                other.create_publisher(msg_class(spec), name, qos_profile(spec))
             for name in (T.PANTOGRAPH_STATE, T.DISPLACEMENT, T.ESTIMATOR_STATE, T.ACTUATOR_FORCE):
                 spec = T.TOPICS[name]
-                other.create_subscription(spec.msg_class(), name, lambda msg: None, spec.qos_profile())
+                other.create_subscription(msg_class(spec), name, lambda msg: None, qos_profile(spec))
             assert spin_until(executor, lambda: plant.phase != 'graph', 10.0), plant.graph_missing()
             assert recorder.unmatched_loop_topics == 0 and plant.recorder_unmatched == 0
             assert plant._recorder_status_sub is None      # no /diagnostics callbacks once running
@@ -192,3 +194,41 @@ def test_plant_graph_ignores_the_recorder_and_waits_for_its_matches(tmp_path):
             executor.shutdown()
             for node in (plant, recorder, other):
                 node.destroy_node()
+
+
+@pytest.mark.parametrize('control', [True, False], ids=['controlled', 'passive'])
+def test_panto_run_carries_the_gain_the_controller_published(tmp_path, control):
+    """panto_run holds the controller's own (K, gamma), received on controller/gain (TRANSIENT_LOCAL:
+    the controller publishes it at start-up, before the recorder exists); a passive run has none."""
+    import json
+    import math
+
+    from rclpy.executors import SingleThreadedExecutor
+
+    from graph_testing import overrides
+    from panto_controller.controller_node import ControllerNode
+    gain_file = str(pathlib.Path(__file__).resolve().parents[1] / 'config' / 'gains' / 'beijing_tianjin_dsa380.yaml')
+    output = tmp_path / 'gain.mcap'
+    with ros_context() as context:
+        controller = ControllerNode(context=context, parameter_overrides=overrides(
+            {'gain_file': gain_file, 'control': control, 'spans': 4}))
+        recorder = _recorder(context, output, control=control)
+        executor = SingleThreadedExecutor(context=context)
+        executor.add_node(controller)
+        executor.add_node(recorder)
+        try:
+            if control:
+                assert spin_until(executor, lambda: recorder.gain is not None, 10.0)
+            else:
+                spin_until(executor, lambda: False, 0.5)
+        finally:
+            executor.shutdown()
+            recorder.destroy_node()
+            controller.destroy_node()
+    run = read_metadata(output)['panto_run']
+    if control:
+        assert len(controller.K) == 6 and math.isfinite(controller.gamma)
+        assert json.loads(run['controller_gain']) == [float(v) for v in controller.K]
+        assert float(run['controller_gamma']) == controller.gamma and run['control'] == 'on'
+    else:
+        assert run['controller_gain'] == '[]' and run['controller_gamma'] == 'nan' and run['control'] == 'off'

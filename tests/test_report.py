@@ -4,7 +4,8 @@ import json
 import numpy as np
 import pytest
 
-from panto_msgs_py.recording import RunRecorder, read_run
+from panto_msgs_py.mcap_writer import RunRecorder
+from panto_msgs_py.recording import read_run
 from panto_sim.metrics import compare_runs
 from panto_sim.workbench import cli
 from panto_sim.workbench.report import Run, analyse, json_clean

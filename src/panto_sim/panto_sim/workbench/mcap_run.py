@@ -35,8 +35,8 @@ import math
 import numpy as np
 
 from panto_msgs_py import topics as T
-from panto_msgs_py.convert import ns_from_seconds
-from panto_msgs_py.recording import RunRecorder, run_metadata
+from panto_msgs_py.mcap_writer import RunRecorder
+from panto_msgs_py.run_metadata import build_run_metadata
 from panto_sim.metrics import central_section
 from panto_sim.workbench.loop import run
 
@@ -67,29 +67,18 @@ def run_parameters(plant, scenario):
 
 def plant_run_metadata(plant, scenario, gain, mode='offline', extra=None):
     """The ``panto_run`` record of a run of ``plant`` under ``scenario`` (``gain`` None: passive)."""
-    K = tuple(gain.K) if gain is not None else ()
-    gamma = gain.gamma if gain is not None else float('nan')
-    metadata = run_metadata(
-        seed=scenario.seed, line=plant.line.name, speed_kmh=plant.scenario.speed_kmh,
-        pantograph=plant.pantograph.name, gain=K, gamma=gamma, mode=mode, parameters=run_parameters(plant, scenario))
     section = central_section(plant.line_length_m, plant.line.span_m, scenario.analysis_spans)
-    metadata.update({
-        'control': 'on' if scenario.control else 'off',
-        'dt_s': repr(float(plant.dt)),
-        'dt_ns': str(ns_from_seconds(plant.dt)),
-        'spans': str(plant.scenario.spans),
-        'span_m': repr(float(plant.line.span_m)),
-        'line_length_m': repr(float(plant.line_length_m)),
-        'start_position_m': repr(float(plant.start_position_m)),
-        'total_steps': str(plant.total_steps),
-        'uplift_force_N': repr(float(plant.uplift_force_N)),
-        'support_positions_m': json.dumps([float(x) for x in plant.support_positions_m]),
-        'analysis_spans': str(scenario.analysis_spans),
-        'analysis_section_m': json.dumps([float(section[0]), float(section[1])]),
-        'element_length_m': repr(float(plant.scenario.element_length_m)),
-        'unevenness_m': json.dumps([plant.scenario.unevenness_amplitude_m, plant.scenario.unevenness_wavelength_m]),
-        'control_period_steps': str(scenario.control_period_steps),
-    })
+    metadata = build_run_metadata(
+        mode=mode, seed=scenario.seed, line=plant.line.name, speed_kmh=plant.scenario.speed_kmh,
+        pantograph=plant.pantograph.name, K=tuple(gain.K) if gain is not None else (),
+        gamma=gain.gamma if gain is not None else float('nan'), parameters=run_parameters(plant, scenario),
+        control=scenario.control, dt_s=plant.dt, spans=plant.scenario.spans, span_m=plant.line.span_m,
+        line_length_m=plant.line_length_m, start_position_m=plant.start_position_m, total_steps=plant.total_steps,
+        uplift_force_N=plant.uplift_force_N, support_positions_m=plant.support_positions_m,
+        analysis_spans=scenario.analysis_spans, analysis_section_m=section,
+        element_length_m=plant.scenario.element_length_m,
+        unevenness_m=(plant.scenario.unevenness_amplitude_m, plant.scenario.unevenness_wavelength_m),
+        control_period_steps=scenario.control_period_steps)
     if extra:
         metadata.update({key: value if isinstance(value, str) else json.dumps(value) for key, value in extra.items()})
     return metadata

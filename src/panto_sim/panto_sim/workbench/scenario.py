@@ -17,12 +17,12 @@ from panto_controller.control_law import ControllerSettings
 from panto_estimator.estimator import EstimatorSettings
 from panto_msgs_py.errors import PantoInputError, require_range
 from panto_msgs_py.param_schema import from_mapping, parameter_specs
+from panto_msgs_py.scenario_params import (DEFAULT_DT_S, DEFAULT_ELEMENT_LENGTH_M, DEFAULT_LINE, DEFAULT_PANTOGRAPH,
+                                           DEFAULT_SPANS, DEFAULT_SPEED_KMH)
 from panto_sim.metrics import DEFAULT_ANALYSIS_SPANS
 from panto_sim.params import PlantScenario
 from panto_sim.sensors import SensorSettings
 
-DEFAULT_LINE = 'beijing_tianjin'
-DEFAULT_PANTOGRAPH = 'dsa380'
 
 
 def parse_actuator(text):
@@ -66,10 +66,10 @@ class Scenario:
 
     line: str = DEFAULT_LINE                          # name in config/lines or a path to a line YAML
     pantograph: str = DEFAULT_PANTOGRAPH              # name in config/pantographs or a path
-    speed_kmh: float = 280.0
-    spans: int = 12
-    dt_s: float = 1e-3
-    element_length_m: float = 0.5
+    speed_kmh: float = DEFAULT_SPEED_KMH
+    spans: int = DEFAULT_SPANS
+    dt_s: float = DEFAULT_DT_S
+    element_length_m: float = DEFAULT_ELEMENT_LENGTH_M
     unevenness: typing.Optional[tuple] = None         # (amplitude A m, wavelength m) of Eq. (26)
     presag_per_mille: typing.Optional[float] = None   # overrides the line file's contact-wire pre-sag
     seed: int = 0                                     # sensor noise: first child of SeedSequence(seed)
@@ -186,8 +186,8 @@ class Scenario:
         stiffness = p.get('catenary_stiffness')
         return cls(
             line=p.get('line', DEFAULT_LINE), pantograph=p.get('pantograph', DEFAULT_PANTOGRAPH),
-            speed_kmh=p.get('speed', 280.0), spans=p.get('spans', 12), dt_s=p.get('dt', 1e-3),
-            element_length_m=p.get('element_length', 0.5),
+            speed_kmh=p.get('speed', DEFAULT_SPEED_KMH), spans=p.get('spans', DEFAULT_SPANS),
+            dt_s=p.get('dt', DEFAULT_DT_S), element_length_m=p.get('element_length', DEFAULT_ELEMENT_LENGTH_M),
             unevenness=(amplitude, wavelength) if amplitude > 0.0 else None,
             seed=p.get('seed', 0), control=bool(p.get('control', True)), threshold=threshold,
             thresholds_N=(p.get('threshold_u_s', 0.0), p.get('threshold_u_h', 20.0), p.get('threshold_u_l', -20.0))
