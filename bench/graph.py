@@ -7,7 +7,7 @@ against the rclpy 4-hop ring floor measured on the spot (same executor, same mac
 Per executor it reports: the ring floor (median and p90 ms per 4-hop loop: relay processes that
 only forward one WrenchStamped), the graph's wall time per control step from the plant's summary
 (run_sil.sh --json, plant dt = control period = 1 ms), the offline compute per step of the same
-closed loop (run_closed_loop: plant step + sensors + filter + controller, no ROS), the overhead
+closed loop (panto_sim.workbench.run: plant step + sensors + filter + controller, no ROS), the overhead
 = graph - compute, and overhead / floor. Target: RTF >= 1 and overhead <= 1.5x the floor.
 ``--repeat N`` measures N times (ring, then graph) and adds the range of each column: on this busy
 2-core machine single runs vary by 10-20 %. ``--timing`` runs the graph with ``PANTO_TIMING=1``
@@ -29,6 +29,9 @@ import statistics
 import subprocess
 import sys
 import time
+
+from panto_sim.workbench import Scenario, run
+from panto_sim.workbench.design import build_plant
 
 REPO = pathlib.Path(__file__).resolve().parents[1]
 PY = str(REPO / '.venv' / 'bin' / 'python')
@@ -122,18 +125,10 @@ def graph_run(executor_kind, distance, domain, timing=False):
 
 
 def offline_compute(distance):
-    from panto_controller.hinf_lmi import design_controller
-    from panto_msgs_py.scenario_params import ScenarioParameters
-    from panto_sim.closed_loop import LoopSettings, default_catenary_stiffness, run_closed_loop
-    scenario = ScenarioParameters(speed=300.0, spans=12)
-    plant = scenario.build_plant()
-    k_bar = default_catenary_stiffness(plant)
-    design = design_controller(scenario.load_pantograph(), k_bar)
-    settings = LoopSettings(catenary_stiffness_N_per_m=k_bar, K=tuple(design.K), gamma=design.gamma)
-    steps = int(distance / (plant.speed * plant.dt))
-    started = time.perf_counter()
-    run_closed_loop(plant, settings, steps=steps)
-    return 1e3 * (time.perf_counter() - started) / steps
+    """ms per step of the same closed loop without ROS (workbench.run, plant + sensors + filter + law)."""
+    scenario = Scenario(speed_kmh=300.0, spans=12, control=True, distance_m=distance)
+    result = run(scenario, plant=build_plant(scenario))
+    return 1e3 * result.series.wall_s / result.series.steps
 
 
 def main():

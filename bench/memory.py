@@ -15,8 +15,9 @@ import subprocess
 import sys
 import time
 
-from panto_sim.closed_loop import ControlLoop
-from panto_sim.scenario import build_loop_settings, build_plant
+from panto_sim.workbench import Scenario
+from panto_sim.workbench.design import build_plant, catenary_stiffness, scenario_gain
+from panto_sim.workbench.loop import build_loop
 
 REPO = pathlib.Path(__file__).resolve().parents[1]
 
@@ -30,9 +31,10 @@ def rss_mib(pid='self'):
 
 
 def offline(spans, speed):
-    plant = build_plant(speed_kmh=speed, spans=spans)
-    settings = build_loop_settings(plant, control=True)
-    loop = ControlLoop(settings, plant.pantograph, plant.uplift_force_N, plant.dt)
+    scenario = Scenario(speed_kmh=speed, spans=spans, control=True)
+    plant = build_plant(scenario)
+    k_bar = catenary_stiffness(scenario)
+    loop = build_loop(scenario, plant, k_bar, scenario_gain(scenario, k_bar), None)
     state = plant.initial_state()
     outputs = plant.initial_outputs(state)
     samples = []

@@ -94,7 +94,7 @@ def test_dead_sensors_controller_goes_passive_plant_times_out_and_goes_on():
         assert plant.fallback_steps == list(range(last_measured + 1, last_measured + stale))
         assert controller.diag.counts['stale_episodes'] == 1
         assert controller.diag.counts['stale_commands'] == plant.last_step - (last_measured + stale) + 1
-        assert controller.stale
+        assert controller.watchdog.stale
         commands = graph.observer.data[topics.ACTUATOR_FORCE]
         assert all(commands[k * plant.dt_ns] == 0.0 for k in range(last_measured + stale, plant.last_step))
         assert plant.exit_code == 0 and plant.outputs.step == plant.last_step

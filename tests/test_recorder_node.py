@@ -227,8 +227,8 @@ def test_panto_run_carries_the_gain_the_controller_published(tmp_path, control):
             controller.destroy_node()
     run = read_metadata(output)['panto_run']
     if control:
-        assert len(controller.K) == 6 and math.isfinite(controller.gamma)
-        assert json.loads(run['controller_gain']) == [float(v) for v in controller.K]
-        assert float(run['controller_gamma']) == controller.gamma and run['control'] == 'on'
+        assert len(controller.gain.K) == 6 and math.isfinite(controller.gain.gamma)
+        assert json.loads(run['controller_gain']) == [float(v) for v in controller.gain.K]
+        assert float(run["controller_gamma"]) == controller.gain.gamma and run['control'] == 'on'
     else:
         assert run['controller_gain'] == '[]' and run['controller_gamma'] == 'nan' and run['control'] == 'off'

@@ -155,19 +155,3 @@ class ThresholdActuation:
         """u* for a force or an array of forces (stateless)."""
         values = np.where(np.asarray(u, dtype=float) > self.u_s, self.u_h, self.u_l)
         return float(values) if np.ndim(u) == 0 else values
-
-
-def count_actions(u_star, dt):
-    """(number of switches, longest time u* holds one value in s) of a processed force history.
-
-    A switch is a change of value between consecutive samples. The longest interval counts runs
-    at the ends of the record as well (they are lower bounds of the true hold time).
-    """
-    step = require_range('count_actions.dt', dt, 0.0, low_open=True, unit='s')
-    values = np.asarray(u_star, dtype=float).ravel()
-    if values.size == 0:
-        return 0, 0.0
-    changes = np.flatnonzero(values[1:] != values[:-1]) + 1
-    boundaries = np.concatenate([[0], changes, [values.size]])
-    longest = int(np.max(np.diff(boundaries)))
-    return int(changes.size), longest * step

@@ -4,8 +4,7 @@ import math
 import numpy as np
 import pytest
 
-from panto_controller.actuation import (StateFeedbackActuation, ThresholdActuation,
-                                        count_actions, derive_thresholds)
+from panto_controller.actuation import StateFeedbackActuation, ThresholdActuation, derive_thresholds
 from panto_controller.hinf_lmi import paper_gain
 from panto_msgs_py.errors import PantoInputError
 
@@ -77,13 +76,6 @@ def test_thresholds_preserve_mean():
     # Two forms of the same sum: agreement to rounding.
     assert np.mean(processed) == pytest.approx(np.mean(u), abs=1e-12 * np.max(np.abs(u)))
     assert ThresholdActuation(u_s, u_h, u_l).apply(u_s) == u_l           # Eq. (25): u <= u_s gives u_l
-
-
-def test_count_actions():
-    u_star = np.array([1, 1, 1, -1, -1, 1, 1, 1, 1, -1], dtype=float)
-    switches, longest = count_actions(u_star, 0.1)
-    assert switches == 3 and longest == pytest.approx(0.4)
-    assert count_actions(np.ones(5), 0.01) == (0, pytest.approx(0.05))
 
 
 @pytest.mark.parametrize('build, match', [

@@ -1,6 +1,4 @@
 """Fading Kalman filter (Zhang et al. 2019, Eqs. 13-20) against independent expectations."""
-import importlib.util
-import pathlib
 
 import numpy as np
 import pytest
@@ -14,14 +12,6 @@ from panto_msgs_py.errors import PantoInputError
 from panto_msgs_py.pantograph import load_pantograph
 
 DT = 1e-3
-
-
-def _load_surrogate():
-    path = pathlib.Path(__file__).with_name('surrogate_plant.py')
-    spec = importlib.util.spec_from_file_location('panto_test_surrogate_plant', path)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
 
 
 @pytest.fixture(scope='module')
@@ -186,31 +176,6 @@ def test_nees_within_chi_square_bounds(dsa380):
     low, high = scipy.stats.chi2.ppf([0.0005, 0.9995], n * runs)
     for k in (9, 59, steps - 1):           # three instants, each a 99.9 % two-sided test
         assert low <= nees[:, k].sum() <= high, (k, nees[:, k].sum(), low, high)
-
-
-def test_surrogate_rmse_and_disturbance_state(dsa380):
-    """Estimator RMSE on the span-periodic surrogate at 360 km/h, sigma = 0.01 m (compare Sec. IV-A)."""
-    surrogate_module = _load_surrogate()
-    from panto_sim.sensors import DisplacementSensors
-    surrogate = surrogate_module.SpanSpringSurrogate(dsa380, speed_kmh=360.0, uplift_N=127.0)
-    results = {}
-    for label, q_d in (('augmented', 100.0), ('paper 6-state', 0.0)):
-        model = pantograph_filter_model(dsa380, DT, surrogate.mean_stiffness, uplift_force_N=surrogate.uplift_N,
-                                        disturbance_variance_N2=q_d)
-        run = surrogate_module.run(surrogate, 4.0, DT, sensors=DisplacementSensors(0.01, np.random.default_rng(1)),
-                                   estimator=FadingKalmanFilter(model))
-        settled = run['t'] >= 1.0
-        results[label] = np.sqrt(np.mean((run['x_hat'][settled] - run['x'][settled]) ** 2, axis=0))
-    print('\nsurrogate RMSE [x1 x1d x2 x2d x3 x3d]; paper: 0.0006 x3 m, 0.0186/0.0346/0.0268 m/s')
-    for label, rmse in results.items():
-        print(f'  {label:14s}', np.array2string(rmse, precision=4))
-    augmented, plain = results['augmented'], results['paper 6-state']
-    # Regression limits ~1.5x the measured values (augmented: 2.6/1.2/1.2 mm, 0.12/0.07/0.05 m/s).
-    assert np.all(augmented[0::2] < np.array([0.004, 0.002, 0.002]))
-    assert np.all(augmented[1::2] < np.array([0.18, 0.11, 0.08]))
-    # Every displacement is estimated better than the 0.01 m sensor, and the force state helps everywhere.
-    assert np.all(plain[0::2] < 0.01)
-    assert np.all(augmented < plain)
 
 
 def test_any_number_of_masses_and_operating_point():

@@ -37,6 +37,7 @@ import numpy as np
 from panto_msgs_py import topics as T
 from panto_msgs_py.mcap_writer import RunRecorder
 from panto_msgs_py.run_metadata import build_run_metadata
+from panto_msgs_py.stamps import ns_from_seconds
 from panto_sim.metrics import central_section
 from panto_sim.workbench.loop import run
 

@@ -1,27 +1,18 @@
 """Estimator + H-infinity controller on the span-periodic surrogate (not the FE plant)."""
-import importlib.util
-import pathlib
-
 import numpy as np
 import pytest
 
-from panto_controller.actuation import StateFeedbackActuation, ThresholdActuation, count_actions, derive_thresholds
+import surrogate_plant
+from panto_controller.actuation import StateFeedbackActuation, ThresholdActuation, derive_thresholds
 from panto_controller.hinf_lmi import design_controller
 from panto_estimator.fading_kalman import FadingKalmanFilter, pantograph_filter_model
 from panto_msgs_py.pantograph import load_pantograph
+from panto_sim.metrics import count_actions
 from panto_sim.sensors import DisplacementSensors
 
 DT = 1e-3
 DURATION_S = 4.0
 SETTLE_S = 1.5      # statistics after the start transient (the washout time constant is 1.06 s)
-
-
-def _load_surrogate():
-    path = pathlib.Path(__file__).resolve().parents[2] / 'panto_estimator' / 'test' / 'surrogate_plant.py'
-    spec = importlib.util.spec_from_file_location('panto_test_surrogate_plant', path)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
 
 
 class _Thresholded:
@@ -40,7 +31,7 @@ class _Thresholded:
 
 @pytest.fixture(scope='module')
 def runs():
-    surrogate_module = _load_surrogate()
+    surrogate_module = surrogate_plant
     pantograph = load_pantograph('dsa380')
     surrogate = surrogate_module.SpanSpringSurrogate(pantograph, speed_kmh=360.0, uplift_N=127.0)
     design = design_controller(pantograph, surrogate.mean_stiffness)
