@@ -1,9 +1,13 @@
 """``panto simulate`` as a user runs it."""
 import json
+import subprocess
+import sys
 
 import numpy as np
 import pytest
 
+from panto_sim.workbench import Scenario, run
+from panto_sim.workbench.report import json_clean
 from panto_testing import REPO
 
 REQUIRED = ('mean_force_N', 'std_N', 'stat_max_N', 'stat_min_N', 'actual_max_N', 'actual_min_N',
@@ -24,6 +28,23 @@ def test_simulate_json_has_the_documented_keys_and_consistent_numbers(tool, tmp_
     assert len(saved['contact_force_N']) == summary['steps'] + 1
     assert (tmp_path / 'force.png').stat().st_size > 10_000
     assert summary['real_time_factor'] == pytest.approx(saved['time_s'][-1] / summary['wall_s'], rel=1e-9)
+    # the same numbers as the Python API of the same scenario (one run(), one metrics module)
+    expected = json_clean(run(Scenario(line='beijing_tianjin', speed_kmh=280.0, spans=4)).statistics)
+    for key in set(expected) - {'wall_s', 'real_time_factor'}:
+        assert summary[key] == expected[key], key
+    # 4 spans: the central 2 spans are the only 2-span window of the long window
+    assert summary['std_N_window_range'] == [summary['std_N'], summary['std_N']]
+
+
+def test_python_api_prints_the_same_sigma_as_simulate(tool):
+    """The issue's one-liner and `panto simulate --json` of the same scenario print the same sigma."""
+    one_liner = ('from panto_sim.workbench import Scenario, run; '
+                 "print(repr(run(Scenario(speed_kmh=320.0, spans=12)).statistics['std_N']))")
+    api = subprocess.run([sys.executable, '-c', one_liner], capture_output=True, text=True, timeout=300)
+    assert api.returncode == 0, api.stderr
+    completed = tool('panto', 'simulate', '--speed', '320', '--spans', '12', '--json', '--no-plot')
+    assert completed.returncode == 0, completed.stderr
+    assert float(api.stdout) == json.loads(completed.stdout)['std_N']
 
 
 @pytest.mark.parametrize('args, message', [

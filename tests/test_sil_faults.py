@@ -182,7 +182,8 @@ def test_sigkilled_sensors_process_plant_falls_back_controller_goes_passive(tmp_
     assert not np.any(run[T.ACTUATOR_FORCE]['z'][last_measured + 1:])          # passive: 0 N
     # the plant's own fallback: 0 N over the steps k -> k + 1 that had no answer (output of step k + 1)
     np.testing.assert_array_equal(run[T.APPLIED_FORCE]['z'][np.array(fallback) + 1], 0.0)
-    assert run[T.APPLIED_FORCE]['z'][last_measured + 1] != 0.0                   # the last real answer
+    # the last real answer, u at t_last, is what the plant applied over [t_last, t_last + dt]
+    assert run[T.APPLIED_FORCE]['z'][last_measured + 1] == run[T.ACTUATOR_FORCE]['z'][last_measured] != 0.0
     final = {}
     for counts in run[T.DIAGNOSTICS]['counts']:
         final.update(counts)
