@@ -122,7 +122,8 @@ def test_diverging_plant_stops_with_one_line_after_publishing(capsys, monkeypatc
 
     def step(self, state, force):
         if state.step == 20:
-            raise PlantDivergedError('contact/dropper active set did not settle in 50 iterations at step 21')
+            raise PlantDivergedError('the plant diverged at step 21 (t = 0.0210 s): contact/dropper active set did '
+                                     'not settle in 50 iterations')
         return original(self, state, force)
     monkeypatch.setattr(Plant, 'step', step)
     graph = Graph(dict(SHORT, wait_for_graph=False), nodes=('plant',))
@@ -133,7 +134,7 @@ def test_diverging_plant_stops_with_one_line_after_publishing(capsys, monkeypatc
         assert graph.plant.exit_code == 1 and graph.plant.outputs.step == 20
         assert sorted(graph.observer.data[topics.CONTACT_FORCE]) == [k * 1_000_000 for k in range(21)]
         assert capsys.readouterr().err.strip().splitlines()[-1] == (
-            'plant: error: the plant diverged at step 21 (t = 0.021000 s): contact/dropper active set did not '
-            'settle in 50 iterations at step 21')
+            'plant: error: the plant diverged at step 21 (t = 0.0210 s): contact/dropper active set did not '
+            'settle in 50 iterations')
     finally:
         graph.close()

@@ -235,7 +235,8 @@ class Plant:
                 penetration_free, contact_compliance, (n0, n1, n2, n3), contact, tension_free, tension_per_force,
                 state.slack)
         except ActiveSetNotSettled as error:
-            raise PlantDivergedError(f'{error} at step {step}') from None
+            raise PlantDivergedError(f'the plant diverged at step {step} (t = {step * self.dt:.4f} s): '
+                                     f'{error}') from None
 
         if contact_force != 0.0:
             _daxpy(contact_column, u_new[contact.lo:contact.hi], a=contact_force)

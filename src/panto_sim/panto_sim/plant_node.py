@@ -228,9 +228,8 @@ class PlantNode(Node):
         applied = self.actuator.apply(command_N)
         try:
             self.state, outputs = self.plant.step(self.state, applied)
-        except PlantDivergedError as error:
-            k = self.outputs.step + 1
-            self.scheduler.fail(f'the plant diverged at step {k} (t = {k * self.plant.dt:.6f} s): {error}')
+        except PlantDivergedError as error:      # its one line says where and how (as offline)
+            self.scheduler.fail(str(error))
             return False
         self.outputs = outputs
         self._publish(outputs)

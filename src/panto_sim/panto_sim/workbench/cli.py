@@ -24,6 +24,7 @@ from panto_controller.hinf_lmi import SynthesisError, check_design, evaluate_gai
 from panto_controller.stiffness_fit import write_stiffness_yaml
 from panto_msgs_py.errors import EXIT_BAD_INPUT, PantoInputError
 from panto_sim.metrics import STATISTIC_KEYS, compare_runs
+from panto_sim.plant import PlantDivergedError
 from panto_sim.workbench.design import (STIFFNESS_FIT_POINTS, STIFFNESS_FIT_SPANS, build_plant, catenary_stiffness,
                                         fit_catenary_stiffness, line_digest, scenario_gain, scenario_line,
                                         stiffness_fit_plant)
@@ -37,6 +38,7 @@ from panto_sim.workbench.tables import markdown_table
 from panto_sim.workbench.validate import validate_en50318
 
 REPO_RUNS = pathlib.Path('runs')
+EXIT_RUN_FAILED = 1
 
 
 class PantoArgumentParser(argparse.ArgumentParser):
@@ -370,6 +372,9 @@ def main(argv=None):
     except PantoInputError as error:
         print(f'panto {args.command}: error: {error}', file=sys.stderr)
         return EXIT_BAD_INPUT
+    except PlantDivergedError as error:        # the same line as the plant node's, exit 1 as there
+        print(f'panto {args.command}: error: {error}', file=sys.stderr)
+        return EXIT_RUN_FAILED
     except OSError as error:
         print(f'panto {args.command}: error: {error.filename or ""}: {error.strerror}', file=sys.stderr)
         return EXIT_BAD_INPUT

@@ -25,6 +25,7 @@ from panto_sim.actuator import ActuatorModel
 from panto_sim.metrics import run_figures
 from panto_sim.lockstep import last_step
 from panto_sim.offline import RunResult, simulate
+from panto_sim.plant import PlantDivergedError
 from panto_sim.sensors import SensorStage
 from panto_sim.workbench.design import build_plant, catenary_stiffness, scenario_gain
 from panto_sim.workbench.scenario import parse_actuator
@@ -144,14 +145,19 @@ def run(scenario, *, progress=False, on_step=None, plant=None, mcap_writer=None)
     def each_step(outputs, commanded, control_loop):
         for callback in callbacks:
             callback(outputs, commanded, control_loop)
+    status = 'interrupted'
     try:
         series = simulate(plant, control_loop=loop, actuator=build_actuator(scenario, plant),
                           steps=last_step(plant.total_steps, plant.speed, plant.dt, scenario.distance_m, scenario.duration_s),
                           analysis_spans=scenario.analysis_spans, progress=progress,
                           on_step=each_step if callbacks else None)
+        status = 'complete'
+    except PlantDivergedError as error:
+        status = f'diverged: {error}'
+        raise
     finally:
         if writer is not None:
-            writer.close()
+            writer.close(status)
     return Result(scenario=scenario, statistics=statistics_of(scenario, series, gain, k_bar, plant), series=series,
                   gain=gain, thresholds_N=thresholds, catenary_stiffness_N_per_m=k_bar, plant=plant)
 

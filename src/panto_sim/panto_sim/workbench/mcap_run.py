@@ -150,11 +150,16 @@ class McapRunWriter:
         r.write_wrench_z(T.ACTUATOR_FORCE, t, commanded)
         self.steps_written += 1
 
-    def close(self):
-        """Record how many steps were written, then finish the file (idempotent)."""
+    def close(self, status='complete'):
+        """Record how many steps were written and how the run ended, then finish the file (idempotent).
+
+        ``status``: ``complete``, ``diverged: <the one line>`` or ``interrupted`` (``panto report``
+        computes no EN 50318 statistics from a run that did not complete).
+        """
         if not self.recorder.closed:
-            self.recorder.add_metadata(RUN_END_METADATA_NAME, {'steps_written': str(self.steps_written),
-                                                               'last_stamp_ns': str(self.stamp_ns(max(self.steps_written - 1, 0)))})
+            self.recorder.add_metadata(RUN_END_METADATA_NAME, {
+                'steps_written': str(self.steps_written), 'status': status,
+                'last_stamp_ns': str(self.stamp_ns(max(self.steps_written - 1, 0)))})
         self.recorder.close()
 
     def __enter__(self):

@@ -220,6 +220,17 @@ class Run:
         return (self.position_m >= self.section_m[0]) & (self.position_m <= self.section_m[1])
 
     @property
+    def status(self):
+        """``complete``, ``diverged: ...`` or ``interrupted`` (cut short, or fewer steps than the run planned)."""
+        end = self.metadata.get('panto_run_end', {})
+        if end.get('status'):
+            return end['status']
+        if not self.complete:
+            return 'interrupted'
+        planned = _meta_float(self.meta, 'total_steps')
+        return 'interrupted' if planned is not None and len(self.t_ns) - 1 < planned else 'complete'
+
+    @property
     def is_passive(self):
         control = self.meta.get('control')
         if control in ('passive', 'off'):
@@ -253,15 +264,17 @@ def _welch(values, sample_rate_hz):
 def analyse(run):
     """The report of one run as a JSON-able dict; ``statistics`` holds what ``panto simulate --json`` prints."""
     meta = run.meta
+    status = run.status
     return {
-        'path': run.path, 'name': run.name, 'complete': run.complete,
+        'path': run.path, 'name': run.name, 'complete': run.complete, 'status': status,
         'role': 'passive' if run.is_passive else 'active',
         'mode': meta.get('mode'), 'line': meta.get('line'), 'pantograph': meta.get('pantograph'),
         'speed_kmh': _meta_float(meta, 'speed_kmh'), 'seed': meta.get('seed'),
         'parameter_digest': meta.get('parameter_digest'),
         'steps': int(len(run.t_ns) - 1), 'dt_s': run.dt_s,
         'analysis_section_m': list(run.section_m),
-        'statistics': run_figures(run.series, run.analysis_spans),
+        # a diverged or interrupted run gets no EN 50318 statistics: its numbers describe no run of the line
+        'statistics': run_figures(run.series, run.analysis_spans) if status == 'complete' else None,
     }
 
 
@@ -272,26 +285,58 @@ def compare(passive, active):
     return out
 
 
+#: What must agree for a reduction to mean anything (the metadata keys of ``panto_run``).
+SCENARIO_KEYS = ('line', 'pantograph', 'speed_kmh', 'spans', 'dt_s', 'element_length_m', 'unevenness_m',
+                 'analysis_section_m')
+
+
+def scenario_differences(passive, active):
+    """``key (passive vs active)`` for every scenario key two runs' metadata disagree on."""
+    return [f'{key} ({passive.meta.get(key)} vs {active.meta.get(key)})' for key in SCENARIO_KEYS
+            if key in passive.meta and key in active.meta and passive.meta[key] != active.meta[key]]
+
+
 def build_report(paths):
-    """Load and analyse ``paths``; returns ``(runs, report dict)``."""
+    """Load and analyse ``paths``; returns ``(runs, report dict)``.
+
+    Roles come from the recordings' metadata (``control``), not their order: the first complete
+    passive run is the reference, and each complete active run is compared with it; a pair whose
+    scenarios differ is still compared, with a note naming what differs.
+    """
     runs = [Run(path) for path in paths]
     entries = [analyse(run) for run in runs]
-    comparisons = []
-    if len(entries) >= 2:
-        reference = next((i for i, e in enumerate(entries) if e['role'] == 'passive'), 0)
-        for i, entry in enumerate(entries):
-            if i != reference:
-                comparisons.append(compare(entries[reference], entry))
-    return runs, {'runs': entries, 'comparisons': comparisons}
+    comparisons, notes = [], []
+    complete = [i for i, e in enumerate(entries) if e['statistics'] is not None]
+    for i in range(len(entries)):
+        if i not in complete:
+            notes.append(f'{entries[i]["name"]}: {entries[i]["status"]}; no statistics from it')
+    reference = next((i for i in complete if entries[i]['role'] == 'passive'), None)
+    if reference is not None:
+        for i in complete:
+            if entries[i]['role'] == 'active':
+                comparison = compare(entries[reference], entries[i])
+                differences = scenario_differences(runs[reference], runs[i])
+                if differences:
+                    comparison['note'] = 'different scenarios: ' + ', '.join(differences)
+                    notes.append(f'{entries[i]["name"]} against {entries[reference]["name"]}: {comparison["note"]}')
+                comparisons.append(comparison)
+    elif len(entries) >= 2 and complete:
+        notes.append('no complete passive run among the recordings: nothing to compare against')
+    return runs, {'runs': entries, 'comparisons': comparisons, 'notes': notes}
 
 
 # ----------------------------------------------------------------------------------- figures
 
 def write_figures(runs, report, out_dir, stem):
-    """Contact force vs position, spectra, estimate vs truth; returns the PNG paths written."""
+    """Contact force vs position, spectra, estimate vs truth of the complete runs; returns the PNG paths written."""
     plt = pyplot()
     out_dir = pathlib.Path(out_dir)
     written = []
+    pairs = [(run, entry) for run, entry in zip(runs, report['runs']) if entry['statistics'] is not None]
+    if not pairs:
+        return written
+    runs = [run for run, _ in pairs]
+    report = dict(report, runs=[entry for _, entry in pairs])
 
     figure, axis = plt.subplots(figsize=(10, 4))
     for run, entry in zip(runs, report['runs']):
@@ -361,12 +406,16 @@ def _fmt(value, digits=3):
 
 def format_report(report):
     """The report as Markdown lines (printed on stdout and written to the summary file)."""
-    entries = report['runs']
-    names = [e['name'] for e in entries]
+    every = report['runs']
     lines = ['# panto report', '']
     rows = [[e['name'], e['role'], e['mode'] or '-', e['line'] or '-', _fmt(e['speed_kmh'], 1), e['seed'] or '-',
-             e['steps'], 'yes' if e['complete'] else 'cut short'] for e in entries]
-    lines += markdown_table(rows, ['run', 'role', 'mode', 'line', 'km/h', 'seed', 'steps', 'file'])
+             e['steps'], e['status'] if e['complete'] else f'{e["status"]} (file cut short)'] for e in every]
+    lines += markdown_table(rows, ['run', 'role', 'mode', 'line', 'km/h', 'seed', 'steps', 'run'])
+    lines += [f'- {note}' for note in report.get('notes', [])]
+    entries = [e for e in every if e['statistics'] is not None]
+    if not entries:
+        return lines
+    names = [e['name'] for e in entries]
     section = entries[0]['analysis_section_m']
     lines += ['', f'## EN 50318 statistics (section {section[0]:g}-{section[1]:g} m, 0-20 Hz)', '']
     keys = STATISTIC_KEYS + ('collector_acceleration_std_m_per_s2', 'long_window_mean_force_N')
