@@ -36,6 +36,8 @@ import yaml
 
 from panto_msgs_py.config import load_yaml_mapping, reject_unknown_keys
 from panto_msgs_py.errors import PantoInputError, require_range
+from panto_msgs_py.output_files import atomic_output
+from panto_msgs_py.strict_yaml import refuse_bool
 
 #: Default bound of |x2 - x1| about its static value (m). Eq. (8) asks to keep it "within the range
 #: of uncontrolled": on the span-periodic surrogate (1500-4000 N/m, 360 km/h) the uncontrolled
@@ -131,8 +133,12 @@ class GainFile:
     meta: dict
 
 
-def write_gain_yaml(path, design, meta=None):
-    """Write a :class:`~panto_controller.hinf_lmi.HinfDesign` to ``path``; returns the path."""
+def write_gain_yaml(path, design, meta=None, *, overwrite=True):
+    """Write a :class:`~panto_controller.hinf_lmi.HinfDesign` to ``path``; returns the path.
+
+    Written to ``NAME.partial.yaml`` and renamed on success (:func:`~panto_msgs_py.output_files.atomic_output`);
+    ``overwrite=False`` refuses an existing file.
+    """
     for name in ('K', 'gamma', 'u_max_N', 'dx_max_m', 'rho_N2s', 'model', 'poles', 'solver', 'status'):
         if not hasattr(design, name):
             raise PantoInputError(f'write_gain_yaml: design must be an HinfDesign (missing {name!r})')
@@ -155,12 +161,21 @@ def write_gain_yaml(path, design, meta=None):
         'meta': meta,
     }
     path = pathlib.Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    with open(path, 'w', encoding='utf-8') as stream:
-        stream.write('# Multi-objective H-infinity state-feedback gain, Zhang et al. 2019, Eqs. 11-12 and 21-23.\n'
-                     '# Written by panto_controller.design.write_gain_yaml; closed_loop_poles are [real, imag] in rad/s.\n')
-        yaml.safe_dump(data, stream, sort_keys=False, default_flow_style=None)
+    with atomic_output(path, overwrite=overwrite, what='gain file') as temporary:
+        with open(temporary, 'w', encoding='utf-8') as stream:
+            stream.write('# Multi-objective H-infinity state-feedback gain, Zhang et al. 2019, Eqs. 11-12 and 21-23.\n'
+                         '# Written by panto_controller.design.write_gain_yaml; closed_loop_poles are [real, imag] in rad/s.\n')
+            yaml.safe_dump(data, stream, sort_keys=False, default_flow_style=None)
     return path
+
+
+def _stored_number(path, key, value):
+    """A number of the gain file (inf/nan allowed: an infeasible design stores gamma = inf), never a bool."""
+    refuse_bool(f'{path}: {key}', value)
+    try:
+        return float(value)
+    except (TypeError, ValueError):
+        raise PantoInputError(f'{path}: {key}={value!r} is not a number') from None
 
 
 def load_gain_yaml(path):
@@ -173,18 +188,25 @@ def load_gain_yaml(path):
     gains = data['K']
     if not isinstance(gains, list) or not gains or len(gains) % 2:
         raise PantoInputError(f'{path}: K must be a list of 2n numbers (n masses: [x1, x1_dot, ...])')
-    K = tuple(require_range(f'{path}: K[{i}]', value) for i, value in enumerate(gains))
+    K = tuple(require_range(f'{path}: K[{i}]', refuse_bool(f'{path}: K[{i}]', value)) for i, value in enumerate(gains))
     state = tuple(str(s) for s in data.get('state', ()))
     if state and len(state) != len(K):
         raise PantoInputError(f'{path}: state has {len(state)} names, K has {len(K)} entries; they must match')
-    poles = tuple(complex(*map(float, pair)) for pair in data.get('closed_loop_poles', ()))
+    poles = data.get('closed_loop_poles') or ()
+    if not isinstance(poles, list) or not all(isinstance(pair, list) and len(pair) == 2 for pair in poles):
+        raise PantoInputError(f'{path}: closed_loop_poles must be a list of [real, imag] pairs')
+    poles = tuple(complex(_stored_number(path, f'closed_loop_poles[{i}][0]', pair[0]),
+                          _stored_number(path, f'closed_loop_poles[{i}][1]', pair[1])) for i, pair in enumerate(poles))
     meta = data.get('meta') or {}
     if not isinstance(meta, dict):
         raise PantoInputError(f'{path}: meta must be a mapping')
     return GainFile(
-        K=K, gamma=float(data.get('gamma', float('nan'))),
-        u_max_N=require_range(f'{path}: u_max_N', data['u_max_N'], 0.0, low_open=True, unit='N'),
-        dx_max_m=float(data.get('dx_max_m', float('nan'))), rho_N2s=float(data.get('rho_N2s', float('nan'))),
-        catenary_stiffness_N_per_m=float(data.get('catenary_stiffness_N_per_m', float('nan'))),
+        K=K, gamma=_stored_number(path, 'gamma', data.get('gamma', float('nan'))),
+        u_max_N=require_range(f'{path}: u_max_N', refuse_bool(f'{path}: u_max_N', data['u_max_N']), 0.0, low_open=True,
+                              unit='N'),
+        dx_max_m=_stored_number(path, 'dx_max_m', data.get('dx_max_m', float('nan'))),
+        rho_N2s=_stored_number(path, 'rho_N2s', data.get('rho_N2s', float('nan'))),
+        catenary_stiffness_N_per_m=_stored_number(path, 'catenary_stiffness_N_per_m',
+                                                  data.get('catenary_stiffness_N_per_m', float('nan'))),
         pantograph=str(data.get('pantograph', '')), state=state, closed_loop_poles=poles,
         solver=str(data.get('solver', '')), status=str(data.get('status', '')), meta=meta)

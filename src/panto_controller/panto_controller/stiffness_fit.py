@@ -27,6 +27,8 @@ import yaml
 
 from panto_msgs_py.config import load_yaml_mapping, reject_unknown_keys
 from panto_msgs_py.errors import PantoInputError, require_range
+from panto_msgs_py.output_files import atomic_output
+from panto_msgs_py.strict_yaml import refuse_bool
 
 _IMAGES = np.arange(-2, 3)
 
@@ -211,6 +213,11 @@ def stiffness_fit_from_dict(data, where='stiffness'):
         missing = sorted(_TERM_KEYS - set(row))
         if missing:
             raise PantoInputError(f'{where}: terms[{i}] misses key {missing[0]!r}')
+    for i, row in enumerate(rows):
+        for key in _TERM_KEYS:
+            refuse_bool(f'{where}: terms[{i}].{key}', row[key])
+    for key in ('span_m', 'rms_error_N_per_m', 'max_relative_error', 'mean_stiffness_N_per_m'):
+        refuse_bool(f'{where}: {key}', data.get(key))
     fit = StiffnessFit(a=tuple(r['a_N_per_m'] for r in rows), b=tuple(r['b_m'] for r in rows),
                        c=tuple(r['c_m'] for r in rows), span_m=data['span_m'],
                        rms_error=data.get('rms_error_N_per_m', float('nan')),
@@ -223,8 +230,12 @@ def stiffness_fit_from_dict(data, where='stiffness'):
     return fit
 
 
-def write_stiffness_yaml(path, fit, line_name, meta=None):
-    """Write ``fit`` for line ``line_name`` to ``path`` (YAML, floats as floats); returns the path."""
+def write_stiffness_yaml(path, fit, line_name, meta=None, *, overwrite=True):
+    """Write ``fit`` for line ``line_name`` to ``path`` (YAML, floats as floats); returns the path.
+
+    Written to ``NAME.partial.yaml`` and renamed on success (:func:`~panto_msgs_py.output_files.atomic_output`);
+    ``overwrite=False`` refuses an existing file.
+    """
     if not isinstance(fit, StiffnessFit):
         raise PantoInputError(f'write_stiffness_yaml: fit must be a StiffnessFit, got {type(fit).__name__}')
     meta = dict(meta or {})
@@ -233,13 +244,13 @@ def write_stiffness_yaml(path, fit, line_name, meta=None):
     data.update(fit.to_dict())
     data['meta'] = meta
     path = pathlib.Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
     header = (f'# Static catenary stiffness of line {line_name}: Zhang et al. 2019, Eq. 9, fitted against the position\n'
               f'# s within a span (periodic: each Gaussian is summed over its images s - b + j*span_m).\n'
               f'# k(s) = sum_i a_i exp(-((s - b_i)/c_i)^2); written by panto_controller.stiffness_fit.\n')
-    with open(path, 'w', encoding='utf-8') as stream:
-        stream.write(header)
-        yaml.safe_dump(data, stream, sort_keys=False, default_flow_style=None)
+    with atomic_output(path, overwrite=overwrite, what='stiffness file') as temporary:
+        with open(temporary, 'w', encoding='utf-8') as stream:
+            stream.write(header)
+            yaml.safe_dump(data, stream, sort_keys=False, default_flow_style=None)
     return path
 
 

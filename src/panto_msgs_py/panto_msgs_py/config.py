@@ -7,9 +7,8 @@ A YAML key that the schema does not know is an error, never silently ignored.
 import os
 import pathlib
 
-import yaml
-
 from panto_msgs_py.errors import PantoInputError
+from panto_msgs_py.strict_yaml import load_strict_yaml
 
 
 def config_dir():
@@ -45,16 +44,8 @@ def resolve_named_file(kind, name_or_path):
 
 
 def load_yaml_mapping(path):
-    """Load a YAML file whose top level is a mapping, with a one-line error when it is malformed."""
-    try:
-        with open(path, encoding='utf-8') as stream:
-            data = yaml.safe_load(stream)
-    except yaml.YAMLError as error:
-        mark = getattr(error, 'problem_mark', None)
-        where = f' at line {mark.line + 1}' if mark is not None else ''
-        raise PantoInputError(f'{path}: malformed YAML{where}') from None
-    except OSError as error:
-        raise PantoInputError(f'{path}: cannot read ({error.strerror})') from None
+    """Load a YAML file whose top level is a mapping (strict YAML 1.2, :mod:`panto_msgs_py.strict_yaml`)."""
+    data = load_strict_yaml(path)
     if not isinstance(data, dict):
         raise PantoInputError(f'{path}: expected a mapping of keys to values at the top level')
     return data

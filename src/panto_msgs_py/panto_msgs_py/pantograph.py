@@ -13,6 +13,13 @@ import numpy as np
 
 from panto_msgs_py.config import load_yaml_mapping, reject_unknown_keys, resolve_named_file
 from panto_msgs_py.errors import PantoInputError, require_range
+from panto_msgs_py.output_files import safe_file_stem
+from panto_msgs_py.strict_yaml import refuse_bool
+
+
+def _number(name, value, *bounds, **options):
+    """``require_range`` that also refuses a boolean: YAML ``true`` is not the number 1."""
+    return require_range(name, refuse_bool(name, value), *bounds, **options)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -36,11 +43,11 @@ class PantographParameters:
                 raise PantoInputError(
                     f'pantograph {self.name}: {field_name} has {len(getattr(self, field_name))} entries, '
                     f'masses_kg has {n}; they must match')
-        masses = tuple(require_range(f'pantograph {self.name}: masses_kg[{i}]', m, 0.0, low_open=True, unit='kg')
+        masses = tuple(_number(f'pantograph {self.name}: masses_kg[{i}]', m, 0.0, low_open=True, unit='kg')
                        for i, m in enumerate(self.masses_kg))
-        stiff = tuple(require_range(f'pantograph {self.name}: stiffnesses_N_per_m[{i}]', k, 0.0, unit='N/m')
+        stiff = tuple(_number(f'pantograph {self.name}: stiffnesses_N_per_m[{i}]', k, 0.0, unit='N/m')
                       for i, k in enumerate(self.stiffnesses_N_per_m))
-        damp = tuple(require_range(f'pantograph {self.name}: dampings_Ns_per_m[{i}]', c, 0.0, unit='Ns/m')
+        damp = tuple(_number(f'pantograph {self.name}: dampings_Ns_per_m[{i}]', c, 0.0, unit='Ns/m')
                      for i, c in enumerate(self.dampings_Ns_per_m))
         for i in range(n - 1):
             if stiff[i] == 0.0:
@@ -50,9 +57,9 @@ class PantographParameters:
         object.__setattr__(self, 'stiffnesses_N_per_m', stiff)
         object.__setattr__(self, 'dampings_Ns_per_m', damp)
         object.__setattr__(self, 'uplift_static_N',
-                           require_range(f'pantograph {self.name}: uplift.static_N', self.uplift_static_N, 0.0, unit='N'))
+                           _number(f'pantograph {self.name}: uplift.static_N', self.uplift_static_N, 0.0, unit='N'))
         object.__setattr__(self, 'uplift_aero_coefficient_N_per_kmh2',
-                           require_range(f'pantograph {self.name}: uplift.aero_coefficient_N_per_kmh2',
+                           _number(f'pantograph {self.name}: uplift.aero_coefficient_N_per_kmh2',
                                          self.uplift_aero_coefficient_N_per_kmh2, 0.0))
 
     @property
@@ -142,7 +149,7 @@ def pantograph_from_dict(data, where='pantograph'):
         if not isinstance(data[key], (list, tuple)):
             raise PantoInputError(f'{where}: {key} must be a list of numbers')
     return PantographParameters(
-        name=str(data.get('name', 'custom')), description=str(data.get('description', '')),
+        name=safe_file_stem(data.get('name', 'custom'), f'{where}: name'), description=str(data.get('description', '')),
         masses_kg=tuple(data['masses_kg']), stiffnesses_N_per_m=tuple(data['stiffnesses_N_per_m']),
         dampings_Ns_per_m=tuple(data['dampings_Ns_per_m']), uplift_static_N=uplift['static_N'],
         uplift_aero_coefficient_N_per_kmh2=uplift.get('aero_coefficient_N_per_kmh2', 0.0))

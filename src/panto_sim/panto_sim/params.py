@@ -9,7 +9,14 @@ import dataclasses
 import math
 
 from panto_msgs_py.config import load_yaml_mapping, reject_unknown_keys, resolve_named_file
-from panto_msgs_py.errors import PantoInputError, require_range
+from panto_msgs_py.errors import PantoInputError, require_finite, require_range
+from panto_msgs_py.output_files import safe_file_stem
+from panto_msgs_py.strict_yaml import refuse_bool
+
+
+def _number(name, value, *bounds, **options):
+    """``require_range`` that also refuses a boolean: YAML ``true`` is not the number 1."""
+    return require_range(name, refuse_bool(name, value), *bounds, **options)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -45,33 +52,34 @@ class LineParameters:
 
     def __post_init__(self):
         where = f'line {self.name}'
-        span = require_range(f'{where}: span_m', self.span_m, 1.0, 500.0, unit='m')
-        require_range(f'{where}: encumbrance_m', self.encumbrance_m, 0.0, 10.0, low_open=True, unit='m')
+        span = _number(f'{where}: span_m', self.span_m, 1.0, 500.0, unit='m')
+        _number(f'{where}: encumbrance_m', self.encumbrance_m, 0.0, 10.0, low_open=True, unit='m')
         for wire_name in ('contact_wire', 'messenger_wire'):
             wire = getattr(self, wire_name)
-            require_range(f'{where}: {wire_name}.tension_N', wire.tension_N, 0.0, 1e6, low_open=True, unit='N')
-            require_range(f'{where}: {wire_name}.mass_per_m_kg', wire.mass_per_m_kg, 0.0, 100.0, low_open=True, unit='kg/m')
-            require_range(f'{where}: {wire_name}.EI_Nm2', wire.EI_Nm2, 0.0, 1e5, unit='N m^2')
-        require_range(f'{where}: contact_wire.presag_per_mille', self.contact_wire.presag_per_mille, 0.0, 20.0)
-        positions = tuple(float(p) for p in self.dropper_positions_m)
+            _number(f'{where}: {wire_name}.tension_N', wire.tension_N, 0.0, 1e6, low_open=True, unit='N')
+            _number(f'{where}: {wire_name}.mass_per_m_kg', wire.mass_per_m_kg, 0.0, 100.0, low_open=True, unit='kg/m')
+            _number(f'{where}: {wire_name}.EI_Nm2', wire.EI_Nm2, 0.0, 1e5, unit='N m^2')
+        _number(f'{where}: contact_wire.presag_per_mille', self.contact_wire.presag_per_mille, 0.0, 20.0)
+        positions = tuple(_number(f'{where}: droppers.positions_m[{index}]', p)
+                          for index, p in enumerate(self.dropper_positions_m))
         if not positions:
             raise PantoInputError(f'{where}: droppers.positions_m must list at least one dropper')
         for index, position in enumerate(positions):
-            require_range(f'{where}: droppers.positions_m[{index}]', position, 0.0, span, low_open=True, high_open=True, unit='m')
+            _number(f'{where}: droppers.positions_m[{index}]', position, 0.0, span, low_open=True, high_open=True, unit='m')
         if any(b <= a for a, b in zip(positions, positions[1:])):
             raise PantoInputError(f'{where}: droppers.positions_m must be strictly increasing, got {list(positions)}')
         object.__setattr__(self, 'dropper_positions_m', positions)
-        require_range(f'{where}: droppers.stiffness_N_per_m', self.dropper_stiffness_N_per_m, 0.0, 1e9, low_open=True, unit='N/m')
-        require_range(f'{where}: droppers.contact_clamp_mass_kg', self.dropper_contact_clamp_mass_kg, 0.0, 100.0, unit='kg')
-        require_range(f'{where}: droppers.messenger_clamp_mass_kg', self.dropper_messenger_clamp_mass_kg, 0.0, 100.0, unit='kg')
-        require_range(f'{where}: steady_arm.stiffness_N_per_m', self.steady_arm_stiffness_N_per_m, 0.0, 1e9, unit='N/m')
-        require_range(f'{where}: steady_arm.mass_kg', self.steady_arm_mass_kg, 0.0, 100.0, unit='kg')
-        require_range(f'{where}: messenger_support.stiffness_N_per_m', self.messenger_support_stiffness_N_per_m, 0.0, 1e12,
+        _number(f'{where}: droppers.stiffness_N_per_m', self.dropper_stiffness_N_per_m, 0.0, 1e9, low_open=True, unit='N/m')
+        _number(f'{where}: droppers.contact_clamp_mass_kg', self.dropper_contact_clamp_mass_kg, 0.0, 100.0, unit='kg')
+        _number(f'{where}: droppers.messenger_clamp_mass_kg', self.dropper_messenger_clamp_mass_kg, 0.0, 100.0, unit='kg')
+        _number(f'{where}: steady_arm.stiffness_N_per_m', self.steady_arm_stiffness_N_per_m, 0.0, 1e9, unit='N/m')
+        _number(f'{where}: steady_arm.mass_kg', self.steady_arm_mass_kg, 0.0, 100.0, unit='kg')
+        _number(f'{where}: messenger_support.stiffness_N_per_m', self.messenger_support_stiffness_N_per_m, 0.0, 1e12,
                       low_open=True, unit='N/m')
-        require_range(f'{where}: damping.ratio', self.damping_ratio, 0.0, 0.5)
-        f1 = require_range(f'{where}: damping.f1_Hz', self.damping_f1_Hz, 0.0, 1e3, low_open=True, unit='Hz')
-        require_range(f'{where}: damping.f2_Hz', self.damping_f2_Hz, f1, 1e4, low_open=True, unit='Hz')
-        require_range(f'{where}: contact_stiffness_N_per_m', self.contact_stiffness_N_per_m, 0.0, 1e9, low_open=True, unit='N/m')
+        _number(f'{where}: damping.ratio', self.damping_ratio, 0.0, 0.5)
+        f1 = _number(f'{where}: damping.f1_Hz', self.damping_f1_Hz, 0.0, 1e3, low_open=True, unit='Hz')
+        _number(f'{where}: damping.f2_Hz', self.damping_f2_Hz, f1, 1e4, low_open=True, unit='Hz')
+        _number(f'{where}: contact_stiffness_N_per_m', self.contact_stiffness_N_per_m, 0.0, 1e9, low_open=True, unit='N/m')
 
     @property
     def presag_m(self):
@@ -122,7 +130,7 @@ def line_from_dict(data, where='line'):
         raise PantoInputError(f'{where}: droppers.positions_m must be a list of positions in m')
     cw, mw = data['contact_wire'], data['messenger_wire']
     return LineParameters(
-        name=str(data.get('name', 'custom')), description=str(data.get('description', '')),
+        name=safe_file_stem(data.get('name', 'custom'), f'{where}: name'), description=str(data.get('description', '')),
         span_m=data['span_m'], encumbrance_m=data['encumbrance_m'], stagger_m=data.get('stagger_m', 0.0),
         contact_wire=WireParameters(cw['tension_N'], cw['mass_per_m_kg'], cw['EI_Nm2'], cw.get('presag_per_mille', 0.0)),
         messenger_wire=WireParameters(mw['tension_N'], mw['mass_per_m_kg'], mw['EI_Nm2']),
@@ -158,19 +166,19 @@ class PlantScenario:
     newmark_gamma: float = 0.5
 
     def __post_init__(self):
-        require_range('speed', self.speed_kmh, 1.0, 500.0, unit='km/h')
-        if isinstance(self.spans, bool) or not float(self.spans).is_integer():
+        _number('speed', self.speed_kmh, 1.0, 500.0, unit='km/h')
+        if isinstance(self.spans, bool) or not require_finite('spans', self.spans).is_integer():
             raise PantoInputError(f'spans={self.spans!r} must be a whole number of spans in [3, 400]')
         object.__setattr__(self, 'spans', int(self.spans))
-        require_range('spans', self.spans, 3, 400)
-        require_range('dt', self.dt_s, 1e-5, 1e-2, unit='s')
-        require_range('element_length', self.element_length_m, 0.05, 10.0, unit='m')
-        require_range('unevenness amplitude', self.unevenness_amplitude_m, 0.0, 0.5, unit='m')
-        require_range('unevenness wavelength', self.unevenness_wavelength_m, 0.0, 10000.0, unit='m')
+        _number('spans', self.spans, 3, 400)
+        _number('dt', self.dt_s, 1e-5, 1e-2, unit='s')
+        _number('element_length', self.element_length_m, 0.05, 10.0, unit='m')
+        _number('unevenness amplitude', self.unevenness_amplitude_m, 0.0, 0.5, unit='m')
+        _number('unevenness wavelength', self.unevenness_wavelength_m, 0.0, 10000.0, unit='m')
         if self.unevenness_amplitude_m > 0 and self.unevenness_wavelength_m <= 0:
             raise PantoInputError('unevenness wavelength must be > 0 m when the amplitude is > 0')
-        gamma = require_range('newmark_gamma', self.newmark_gamma, 0.5, 1.0)
-        require_range('newmark_beta', self.newmark_beta, 0.25 * (gamma + 0.5) ** 2, 0.5)
+        gamma = _number('newmark_gamma', self.newmark_gamma, 0.5, 1.0)
+        _number('newmark_beta', self.newmark_beta, 0.25 * (gamma + 0.5) ** 2, 0.5)
 
     @property
     def speed_m_per_s(self):
@@ -178,3 +186,33 @@ class PlantScenario:
 
     def replace(self, **changes):
         return dataclasses.replace(self, **changes)
+
+
+# ------------------------------------------------------------------------------------ physics limits
+#: EN 50119 (contact line design, clause on dynamic behaviour): the operating speed stays below 70 % of
+#: the contact wire's wave propagation speed, where the wave ahead of the pantograph stops being small.
+WAVE_SPEED_SHARE_LIMIT = 0.7
+
+
+def contact_wire_wave_speed_kmh(line):
+    """Transverse wave speed of the tensioned contact wire, c = sqrt(T/rho), in km/h (EI neglected)."""
+    wire = line.contact_wire
+    return math.sqrt(wire.tension_N / wire.mass_per_m_kg) * 3.6
+
+
+def check_speed_against_wave_speed(line, speed_kmh, *, allow_supercritical=False):
+    """Return a one-line warning above 70 % of the wave speed (else None); refuse at or above 100 %.
+
+    At or above c the pantograph outruns the wave it excites (Doppler factor 1/(1 - v/c) unbounded):
+    the model is outside the regime the line is built for, so it runs only with ``allow_supercritical``.
+    """
+    speed = require_finite('speed', speed_kmh)
+    wave = contact_wire_wave_speed_kmh(line)
+    if speed >= wave and not allow_supercritical:
+        raise PantoInputError(
+            f"speed={speed:g} km/h is at or above the contact wire's wave speed {wave:.1f} km/h (sqrt(T/rho)) "
+            f'of line {line.name}; pass --allow-supercritical to run it anyway')
+    if speed > WAVE_SPEED_SHARE_LIMIT * wave:
+        return (f"speed={speed:g} km/h is {100.0 * speed / wave:.0f} % of the contact wire's wave speed {wave:.1f} km/h "
+                f'(sqrt(T/rho)) of line {line.name}; EN 50119 asks for at most 70 % ({WAVE_SPEED_SHARE_LIMIT * wave:.1f} km/h)')
+    return None
