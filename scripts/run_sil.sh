@@ -5,27 +5,32 @@
 # then SIGKILL), prints the plant's EN 50318 statistics and exits with the plant's status.
 # With --out the plant waits for the recorder's subscriptions before step 0 (wait_for_recorder), and
 # after the plant exits the recorder drains its queue and stops by itself (idle_timeout_s), so the
-# file holds every step 0..N of every loop topic.
+# file holds every step 0..N of every loop topic. The recorder writes NAME.partial.mcap, renamed to
+# NAME.mcap only when the run finished; an existing --out is refused unless --overwrite.
 #
 #   scripts/run_sil.sh [--line NAME] [--speed KMH] [--spans N] [--pantograph NAME] [--control on|off]
 #                      [--threshold on|off] [--seed N] [--mode lockstep|paced] [--rtf X] [--distance M]
-#                      [--control-period-steps M] [--out runs/NAME.mcap] [--domain-id N] [--json]
+#                      [--control-period-steps M] [--out runs/NAME.mcap] [--overwrite] [--domain-id N] [--json]
 #
 # Bad flags: one line on stderr, exit 2. A node that dies before the plant finishes stops the run
-# with that node's exit status (a refused parameter is 2).
+# with that node's exit status (a refused parameter is 2). Without --domain-id a ROS domain nobody
+# publishes the loop topics on is picked; a given --domain-id whose topics are taken is refused.
+# SIGINT/SIGTERM to this script stop every node within 3 s (the recorder finalises its file, kept as
+# NAME.partial.mcap) and exit 130/143.
 set -uo pipefail
 repo=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
 prog=run_sil.sh
 die() { echo "$prog: error: $*" >&2; exit 2; }
 
 line=beijing_tianjin speed=280 spans=12 pantograph=dsa380 control=on threshold=off seed=0 mode=lockstep rtf=1
-distance=0 period=1 out='' domain='' json=0
+distance=0 period=1 out='' domain='' json=0 overwrite=0
 recorder_idle_s=1.0 recorder_drain_s=10   # the recorder stops 1 s after the last loop message; give up after 10 s
 while [ $# -gt 0 ]; do
   flag=$1
   case $flag in
     --json) json=1; shift; continue ;;
-    --help|-h) sed -n '2,13p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
+    --overwrite) overwrite=1; shift; continue ;;
+    --help|-h) sed -n '2,21p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
     --line|--speed|--spans|--pantograph|--control|--threshold|--seed|--mode|--rtf|--distance|--out|--domain-id|--control-period-steps) ;;
     *) die "unknown flag '$flag' (see --help)" ;;
   esac
@@ -49,12 +54,38 @@ is_number "$distance" || die "--distance '$distance' is not a number (m)"
 is_int "$spans" || die "--spans '$spans' is not a whole number"
 is_int "$seed" || die "--seed '$seed' is not a whole number"
 is_int "$period" || die "--control-period-steps '$period' is not a whole number"
-if [ -z "$domain" ]; then domain=$(( ($$ % 90) + 1 )); fi
-is_int "$domain" && [ "$domain" -le 101 ] || die "--domain-id '$domain' must be a whole number in [0, 101]"
+[ -z "$domain" ] || { is_int "$domain" && [ "$domain" -le 101 ]; } || die "--domain-id '$domain' must be a whole number in [0, 101]"
+partial=''
+if [ -n "$out" ]; then   # refuse before anything starts: a refused run never touches an existing file
+  [ -d "$out" ] && die "--out '$out' is a directory; give a file name"
+  [ -e "$out" ] && [ $overwrite = 0 ] && die "--out '$out' already exists; pass --overwrite to replace it"
+  out_dir=$(dirname "$out") out_base=$(basename "$out")
+  case $out_base in ?*.*) partial="$out_dir/${out_base%.*}.partial.${out_base##*.}" ;; *) partial="$out.partial" ;; esac
+  mkdir -p "$out_dir" 2>/dev/null || die "--out '$out': cannot create the folder $out_dir"
+fi
 
 source "$repo/scripts/env.sh"
-export ROS_DOMAIN_ID=$domain ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
+export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
 bin="$repo/.venv/bin"
+# Two graphs on one domain mix their messages (one records the other's plant, the other hangs at step 1):
+# probe the loop topics first (panto_msgs_py.ros_graph_probe: exit 0 free, 1 taken, one line naming them).
+loop_topics=plant/pantograph_state,sensors/displacement,estimator/state,controller/actuator_force
+probe_wait_s=1.0
+probe() { ROS_DOMAIN_ID=$1 "$bin/python" -m panto_msgs_py.ros_graph_probe --topics "$loop_topics" --wait "$probe_wait_s"; }
+if [ -n "$domain" ]; then
+  taken=$(probe "$domain"); rc=$?
+  [ $rc = 1 ] && die "ROS domain $domain is in use by another graph (${taken#*: }); pick another --domain-id or omit it"
+  [ $rc = 0 ] || die "cannot probe ROS domain $domain (status $rc)"
+else
+  for offset in 0 17 34 51 68; do
+    candidate=$(( (($$ + offset) % 90) + 1 ))
+    probe "$candidate" > /dev/null; rc=$?
+    [ $rc = 0 ] && { domain=$candidate; break; }
+    [ $rc = 1 ] || die "cannot probe ROS domain $candidate (status $rc)"
+  done
+  [ -n "$domain" ] || die "no free ROS domain found (5 tried): pass a free --domain-id"
+fi
+export ROS_DOMAIN_ID=$domain
 tmp=$(mktemp -d "${TMPDIR:-/tmp}/panto_sil.XXXXXX")
 float() { "$bin/python" -c "import sys; print(repr(float(sys.argv[1])))" "$1"; }
 bool() { [ "$1" = on ] && echo true || echo false; }
@@ -81,43 +112,78 @@ if [ -n "$out" ]; then
 fi
 params=(--ros-args --params-file "$repo/config/sil.yaml" --params-file "$tmp/flags.yaml")
 
-pids=() names=()
+pids=() names=() plant='' recorder='' waiter=''
 any_alive() { local pid; for pid in "${pids[@]}"; do kill -0 "$pid" 2>/dev/null && return 0; done; return 1; }
 wait_exit() { local _; for _ in $(seq "$1"); do any_alive || return 0; sleep 0.1; done; return 1; }   # tenths of s
+signal_all() { local pid; for pid in "${pids[@]}"; do kill "-$1" "$pid" 2>/dev/null; done; }
 stop_all() {  # SIGINT (clean shutdown, recorder finalises), then SIGTERM after 5 s, then SIGKILL after 3 s more
-  local pid
-  for pid in "${pids[@]}"; do kill -INT "$pid" 2>/dev/null; done
-  wait_exit 50 || { for pid in "${pids[@]}"; do kill -TERM "$pid" 2>/dev/null; done; wait_exit 30; } \
-    || for pid in "${pids[@]}"; do kill -KILL "$pid" 2>/dev/null; done
+  signal_all INT
+  wait_exit 50 || { signal_all TERM; wait_exit 30; } || signal_all KILL
   wait 2>/dev/null
 }
+keep_partial() {  # the recording of a run that did not finish stays under its .partial name, never as --out
+  [ -n "$partial" ] && [ -s "$partial" ] && echo "$prog: the recording of the unfinished run is kept in $partial" >&2
+}
 cleanup() { stop_all; rm -rf "$tmp"; }
-trap 'cleanup; exit 130' INT TERM
+alive_names() { local i; for i in "${!pids[@]}"; do kill -0 "${pids[$i]}" 2>/dev/null && printf '%s ' "${names[$i]}"; done; }
+on_signal() {  # INT/TERM to this script: all nodes stopped within 3 s (SIGKILL for any still alive after 2.5 s)
+  trap '' INT TERM
+  [ -n "$waiter" ] && kill "$waiter" 2>/dev/null
+  # The plant first, so the loop is idle when the others get SIGINT: a node stopped inside a callback
+  # raises "context is invalid" from its publisher (see the helpers' report), an idle one exits quietly.
+  [ -n "${plant:-}" ] && { kill -INT "$plant" 2>/dev/null; for _ in $(seq 10); do kill -0 "$plant" 2>/dev/null || break; sleep 0.1; done; }
+  signal_all INT
+  if ! wait_exit 15; then
+    echo "$prog: warning: $(alive_names)did not stop 2.5 s after SIGINT: killed" >&2
+    signal_all KILL
+  fi
+  wait 2>/dev/null
+  keep_partial; rm -rf "$tmp"
+  exit "$1"
+}
+trap 'on_signal 130' INT
+trap 'on_signal 143' TERM
 start() {  # start NAME COMMAND...: background, remembered for stop_all
   local name=$1; shift
   "$@" &
   pids+=($!) names+=("$name")
 }
 
+# The plant first: the others start once it has accepted its parameters and created its publishers,
+# so a refused plant parameter (--rtf 0, --distance 1e9) is the one line printed, with nothing to stop.
+"$bin/panto-plant" "${params[@]}" > "$tmp/plant.json" &
+plant=$!
+pids+=("$plant") names+=(plant)
+ROS_DOMAIN_ID=$domain "$bin/python" -m panto_msgs_py.ros_graph_probe --until-published --topics plant/pantograph_state \
+  --wait 120 --while-alive "$plant" &
+waiter=$!
+wait "$waiter"; rc=$?; waiter=''
+if [ $rc != 0 ]; then
+  if kill -0 "$plant" 2>/dev/null; then
+    echo "$prog: error: the plant did not advertise plant/pantograph_state within 120 s" >&2; status=1
+  else
+    wait "$plant"; status=$?; [ "$status" = 0 ] && status=1
+  fi
+  cleanup; exit "$status"
+fi
 if [ -n "$out" ]; then
-  mkdir -p "$(dirname "$out")"
-  start recorder "$bin/panto-recorder" "${params[@]}" -p "recorder:output:=$out" -p "recorder:ready_file:=$tmp/recorder.ready" \
+  rm -f "$partial"      # a stale partial of an earlier killed run for the same --out
+  start recorder "$bin/panto-recorder" "${params[@]}" -p "recorder:output:=$partial" -p "recorder:ready_file:=$tmp/recorder.ready" \
     -p "recorder:idle_timeout_s:=$recorder_idle_s"
-  for _ in $(seq 300); do [ -f "$tmp/recorder.ready" ] && break; kill -0 "${pids[0]}" 2>/dev/null || break; sleep 0.1; done
+  recorder=${pids[-1]}
+  for _ in $(seq 300); do [ -f "$tmp/recorder.ready" ] && break; kill -0 "$recorder" 2>/dev/null || break; sleep 0.1; done
   if [ ! -f "$tmp/recorder.ready" ]; then
-    wait "${pids[0]}"; rc=$?; echo "$prog: error: the recorder did not become ready (status $rc)" >&2
-    cleanup; exit $(( rc ? rc : 1 ))
+    echo "$prog: error: the recorder did not become ready" >&2
+    cleanup; rm -f "$partial"; exit 1
   fi
 fi
 start sensors "$bin/panto-sensors" "${params[@]}"
 start estimator "$bin/panto-estimator" "${params[@]}"
 start controller "$bin/panto-controller" "${params[@]}"
-"$bin/panto-plant" "${params[@]}" > "$tmp/plant.json" &
-plant=$!
 
 status=''
 while kill -0 "$plant" 2>/dev/null; do
-  for i in "${!pids[@]}"; do
+  for (( i = 1; i < ${#pids[@]}; i++ )); do     # every node but the plant (pids[0])
     if ! kill -0 "${pids[$i]}" 2>/dev/null; then
       wait "${pids[$i]}"; rc=$?
       echo "$prog: error: ${names[$i]} exited with status $rc before the plant finished" >&2
@@ -127,17 +193,32 @@ while kill -0 "$plant" 2>/dev/null; do
   sleep 0.2
 done
 if [ -n "$status" ]; then
-  kill -INT "$plant" 2>/dev/null; pids+=("$plant"); cleanup; exit "$status"
+  cleanup; [ "$status" = 2 ] && rm -f "$partial" || keep_partial; exit "$status"
 fi
 wait "$plant"; status=$?
-if [ -n "$out" ]; then
+if [ -n "$out" ] && [ "$status" != 2 ]; then
   # Let the recorder write what is still queued: it exits by itself once idle (idle_timeout_s).
-  for _ in $(seq $(( recorder_drain_s * 10 ))); do kill -0 "${pids[0]}" 2>/dev/null || break; sleep 0.1; done
-  if kill -0 "${pids[0]}" 2>/dev/null; then
+  for _ in $(seq $(( recorder_drain_s * 10 ))); do kill -0 "$recorder" 2>/dev/null || break; sleep 0.1; done
+  if kill -0 "$recorder" 2>/dev/null; then
     echo "$prog: warning: the recorder was still busy ${recorder_drain_s} s after the plant finished: stopping it" >&2
   fi
 fi
 stop_all
+if [ -n "$out" ]; then
+  if [ "$status" = 0 ] && [ -s "$partial" ]; then
+    if [ $overwrite = 1 ]; then
+      mv -f "$partial" "$out"
+    elif ln "$partial" "$out" 2>/dev/null; then   # ln fails on an existing file: never replaces one
+      rm -f "$partial"
+    else
+      echo "$prog: error: '$out' appeared during the run; the recording is kept in $partial" >&2; status=1
+    fi
+  elif [ "$status" = 2 ]; then
+    rm -f "$partial"    # a refused parameter: the few messages of the start-up are not a recording
+  else
+    keep_partial
+  fi
+fi
 if [ -s "$tmp/plant.json" ]; then
   if [ $json = 1 ]; then
     tail -n 1 "$tmp/plant.json"

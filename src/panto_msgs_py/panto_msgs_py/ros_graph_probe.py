@@ -8,6 +8,11 @@ other waits forever at step 1. A run therefore probes its domain first:
 exits 0 when nobody publishes any of the topics on the current ``ROS_DOMAIN_ID`` within ``--wait``
 seconds of discovery, 1 when somebody does (one line on stdout: the taken topics and their
 publishers' nodes), 2 on bad arguments. The probe's own node publishes none of them.
+
+``--until-published`` inverts the question: exit 0 as soon as every topic has a publisher, 1 when
+one has none after ``--wait`` s, or as soon as the process ``--while-alive PID`` has exited (a
+script starts the other nodes only once the plant has accepted its parameters and created its
+publishers, so a refused parameter is the only line printed).
 """
 import argparse
 import os
@@ -58,17 +63,40 @@ def _node_name(info):
     return f'{info.node_namespace.rstrip("/")}/{info.node_name}'
 
 
+def wait_for_publishers(node, topics, wait_s, while_alive=None):
+    """True once every topic has a publisher; False after ``wait_s`` s or once process ``while_alive`` is gone."""
+    deadline = time.monotonic() + wait_s
+    while True:
+        if all(node.get_publishers_info_by_topic(_absolute(topic)) for topic in topics):
+            return True
+        if time.monotonic() >= deadline or (while_alive is not None and not _process_alive(while_alive)):
+            return False
+        time.sleep(0.05)
+
+
+def _process_alive(pid):
+    try:
+        with open(f'/proc/{pid}/stat', encoding='ascii') as stream:
+            return stream.read().rsplit(')', 1)[1].split()[0] != 'Z'     # a zombie has exited
+    except (OSError, IndexError):
+        return False
+
+
 def main(argv=None):
     parser = argparse.ArgumentParser(prog='ros_graph_probe', description=__doc__.split('\n\n')[0])
     parser.add_argument('--topics', required=True, help='comma-separated topic names')
     parser.add_argument('--wait', type=float, default=1.0, help='discovery time in s (default 1.0)')
+    parser.add_argument('--until-published', action='store_true',
+                        help='exit 0 once every topic has a publisher, 1 if not within --wait s')
+    parser.add_argument('--while-alive', type=int, default=None, metavar='PID',
+                        help='with --until-published: give up as soon as process PID has exited')
     try:
         args = parser.parse_args(argv)
     except SystemExit as stop:
         return EXIT_BAD_INPUT if stop.code else 0
     topics = [name.strip() for name in args.topics.split(',') if name.strip()]
-    if not topics or not 0.0 <= args.wait <= 60.0:
-        print('ros_graph_probe: error: --topics must name a topic and --wait lie in [0, 60] s', file=sys.stderr)
+    if not topics or not 0.0 <= args.wait <= 600.0:
+        print('ros_graph_probe: error: --topics must name a topic and --wait lie in [0, 600] s', file=sys.stderr)
         return EXIT_BAD_INPUT
     domain = int(os.environ.get('ROS_DOMAIN_ID', '0') or 0)
     context = rclpy.Context()
@@ -78,6 +106,8 @@ def main(argv=None):
     try:
         node = rclpy.create_node(f'panto_graph_probe_{os.getpid()}', context=context,
                                  start_parameter_services=False, enable_rosout=False)
+        if args.until_published:
+            return EXIT_FREE if wait_for_publishers(node, topics, args.wait, args.while_alive) else EXIT_TAKEN
         taken = find_publishers(node, topics, args.wait)
     except KeyboardInterrupt:
         return 130
