@@ -42,7 +42,7 @@ def test_two_concurrent_graphs_on_different_domains_are_isolated_and_correct():
 
 
 def test_table_output_and_passive_run():
-    rc, out, err = _finish(_start(*FLAGS, '--control', 'off', '--domain-id', '47'))
+    rc, out, err = _finish(_start(*FLAGS, '--control', 'off'))     # a free domain picked by the script
     assert rc == 0, err[-2000:]
     assert out.splitlines()[0].split() [0] == 'mean_force_N'
     assert any(line.split()[:2] == ['control', 'False'] for line in out.splitlines())
@@ -60,9 +60,10 @@ def test_bad_flag_is_one_line_and_exit_2(flags, line):
 
 
 def test_refused_node_parameter_stops_the_run_with_status_2():
-    rc, out, err = _finish(_start('--speed', '900', '--spans', '4', '--domain-id', '48'), timeout=60)
-    assert rc == 2
-    assert 'error: speed=900.0 km/h is outside the allowed range [1, 500] km/h' in err
+    rc, out, err = _finish(_start('--speed', '900', '--spans', '4'), timeout=60)
+    assert (rc, out) == (2, '')
+    # the plant refuses it before any other node starts: its line is all that is printed
+    assert err == 'plant: error: speed=900.0 km/h is outside the allowed range [1, 500] km/h\n'
 
 
 def test_recording_holds_every_step_and_the_report_equals_the_plant(tmp_path):

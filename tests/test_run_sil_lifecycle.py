@@ -181,3 +181,23 @@ def test_a_second_run_on_a_taken_domain_is_refused_naming_it(tmp_path):
         first.send_signal(signal.SIGTERM)
         first.wait(timeout=10)
     assert first.returncode == 143
+
+
+def test_graph_probe_sees_a_real_publisher_and_names_it():
+    import rclpy
+    from panto_msgs_py import topics
+    domain = _free_domain()                      # the probe said 0: nobody publishes there
+    spec = topics.TOPICS[topics.ACTUATOR_FORCE]
+    context = rclpy.Context()
+    rclpy.init(context=context, domain_id=domain)
+    try:
+        node = rclpy.create_node('someone_else', context=context)
+        node.create_publisher(spec.msg_class(), topics.ACTUATOR_FORCE, spec.qos_profile())
+        probe = subprocess.run([sys.executable, '-m', 'panto_msgs_py.ros_graph_probe', '--topics',
+                                'plant/pantograph_state,controller/actuator_force', '--wait', '5.0'],
+                               env={**_env(), 'ROS_DOMAIN_ID': str(domain)}, capture_output=True, text=True, timeout=30)
+        node.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=context)
+    assert probe.returncode == 1, probe.stderr
+    assert probe.stdout == f'ROS_DOMAIN_ID={domain}: already published: controller/actuator_force (by /someone_else)\n'
