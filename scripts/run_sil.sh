@@ -125,13 +125,19 @@ keep_partial() {  # the recording of a run that did not finish stays under its .
   [ -n "$partial" ] && [ -s "$partial" ] && echo "$prog: the recording of the unfinished run is kept in $partial" >&2
 }
 cleanup() { stop_all; rm -rf "$tmp"; }
+stop_plant_first() {  # SIGINT to the plant, up to 1 s for it to exit: the loop is then idle
+  [ -n "$plant" ] || return 0
+  kill -INT "$plant" 2>/dev/null
+  for _ in $(seq 10); do kill -0 "$plant" 2>/dev/null || return 0; sleep 0.1; done
+}
 alive_names() { local i; for i in "${!pids[@]}"; do kill -0 "${pids[$i]}" 2>/dev/null && printf '%s ' "${names[$i]}"; done; }
 on_signal() {  # INT/TERM to this script: all nodes stopped within 3 s (SIGKILL for any still alive after 2.5 s)
   trap '' INT TERM
   [ -n "$waiter" ] && kill "$waiter" 2>/dev/null
   # The plant first, so the loop is idle when the others get SIGINT: a node stopped inside a callback
-  # raises "context is invalid" from its publisher (see the helpers' report), an idle one exits quietly.
-  [ -n "${plant:-}" ] && { kill -INT "$plant" 2>/dev/null; for _ in $(seq 10); do kill -0 "$plant" 2>/dev/null || break; sleep 0.1; done; }
+  # raises "context is invalid" from its publisher (node_support.run_node does not catch it), an idle
+  # one exits quietly.
+  stop_plant_first
   signal_all INT
   if ! wait_exit 15; then
     echo "$prog: warning: $(alive_names)did not stop 2.5 s after SIGINT: killed" >&2
@@ -173,8 +179,9 @@ if [ -n "$out" ]; then
   recorder=${pids[-1]}
   for _ in $(seq 300); do [ -f "$tmp/recorder.ready" ] && break; kill -0 "$recorder" 2>/dev/null || break; sleep 0.1; done
   if [ ! -f "$tmp/recorder.ready" ]; then
-    echo "$prog: error: the recorder did not become ready" >&2
-    cleanup; rm -f "$partial"; exit 1
+    rc=1; kill -0 "$recorder" 2>/dev/null || { wait "$recorder"; rc=$?; }
+    echo "$prog: error: the recorder did not become ready (status $rc)" >&2
+    cleanup; rm -f "$partial"; exit $(( rc ? rc : 1 ))
   fi
 fi
 start sensors "$bin/panto-sensors" "${params[@]}"
@@ -193,7 +200,7 @@ while kill -0 "$plant" 2>/dev/null; do
   sleep 0.2
 done
 if [ -n "$status" ]; then
-  cleanup; [ "$status" = 2 ] && rm -f "$partial" || keep_partial; exit "$status"
+  stop_plant_first; cleanup; [ "$status" = 2 ] && rm -f "$partial" || keep_partial; exit "$status"
 fi
 wait "$plant"; status=$?
 if [ -n "$out" ] && [ "$status" != 2 ]; then
