@@ -125,23 +125,28 @@ keep_partial() {  # the recording of a run that did not finish stays under its .
   [ -n "$partial" ] && [ -s "$partial" ] && echo "$prog: the recording of the unfinished run is kept in $partial" >&2
 }
 cleanup() { stop_all; rm -rf "$tmp"; }
-stop_plant_first() {  # SIGINT to the plant, up to 1 s for it to exit: the loop is then idle
-  [ -n "$plant" ] || return 0
-  kill -INT "$plant" 2>/dev/null
-  for _ in $(seq 10); do kill -0 "$plant" 2>/dev/null || return 0; sleep 0.1; done
+pid_of() { local i; for i in "${!pids[@]}"; do [ "${names[$i]}" = "$1" ] && echo "${pids[$i]}"; done; }
+others_alive() { local pid; for pid in "${pids[@]}"; do [ "$pid" = "$1" ] && continue; kill -0 "$pid" 2>/dev/null && return 0; done; return 1; }
+stop_loop_first() {  # stop_loop_first TENTHS: stop every node in TENTHS/10 s, none inside a callback
+  # A node stopped inside a callback raises "context is invalid" from its publisher (node_support.run_node
+  # does not catch it); an idle one exits quietly. So the sensors are frozen (SIGSTOP): the loop starves
+  # (no measurement, estimate or force) and every other node is idle when it gets SIGINT. Then the
+  # sensors resume, finish the callback they were frozen in, and get SIGINT idle too.
+  local sensors pid tenths=0 budget=$1
+  sensors=$(pid_of sensors)
+  if [ -n "$sensors" ] && kill -STOP "$sensors" 2>/dev/null; then sleep 0.2; tenths=2; fi
+  for pid in "${pids[@]}"; do [ "$pid" = "$sensors" ] || kill -INT "$pid" 2>/dev/null; done
+  while others_alive "$sensors" && [ $tenths -lt $(( budget - 6 )) ]; do sleep 0.1; tenths=$(( tenths + 1 )); done
+  if [ -n "$sensors" ]; then kill -CONT "$sensors" 2>/dev/null; sleep 0.1; kill -INT "$sensors" 2>/dev/null; tenths=$(( tenths + 1 )); fi
+  wait_exit $(( budget - tenths ))
 }
 alive_names() { local i; for i in "${!pids[@]}"; do kill -0 "${pids[$i]}" 2>/dev/null && printf '%s ' "${names[$i]}"; done; }
-on_signal() {  # INT/TERM to this script: all nodes stopped within 3 s (SIGKILL for any still alive after 2.5 s)
+on_signal() {  # INT/TERM to this script: all nodes stopped within 3 s (SIGKILL for any still alive then)
   trap '' INT TERM
   [ -n "$waiter" ] && kill "$waiter" 2>/dev/null
-  # The plant first, so the loop is idle when the others get SIGINT: a node stopped inside a callback
-  # raises "context is invalid" from its publisher (node_support.run_node does not catch it), an idle
-  # one exits quietly.
-  stop_plant_first
-  signal_all INT
-  if ! wait_exit 15; then
-    echo "$prog: warning: $(alive_names)did not stop 2.5 s after SIGINT: killed" >&2
-    signal_all KILL
+  if ! stop_loop_first 26; then
+    echo "$prog: warning: $(alive_names)did not stop within 2.6 s of the signal: killed" >&2
+    signal_all CONT; signal_all KILL
   fi
   wait 2>/dev/null
   keep_partial; rm -rf "$tmp"
@@ -200,7 +205,7 @@ while kill -0 "$plant" 2>/dev/null; do
   sleep 0.2
 done
 if [ -n "$status" ]; then
-  stop_plant_first; cleanup; [ "$status" = 2 ] && rm -f "$partial" || keep_partial; exit "$status"
+  stop_loop_first 50; cleanup; [ "$status" = 2 ] && rm -f "$partial" || keep_partial; exit "$status"
 fi
 wait "$plant"; status=$?
 if [ -n "$out" ] && [ "$status" != 2 ]; then

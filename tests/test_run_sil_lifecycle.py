@@ -174,8 +174,12 @@ def test_a_second_run_on_a_taken_domain_is_refused_naming_it(tmp_path):
         assert (rc, stdout) == (2, '')
         lines = err.splitlines()
         assert len(lines) == 1, err
+        # the probe answers at the first taken loop topic it discovers, naming its publisher
         assert lines[0].startswith(f'run_sil.sh: error: ROS domain {domain} is in use by another graph '
-                                   '(already published: plant/pantograph_state (by /plant)')
+                                   '(already published: ')
+        assert any(f'{topic} (by /{node})' in lines[0] for topic, node in [
+            ('plant/pantograph_state', 'plant'), ('sensors/displacement', 'sensors'),
+            ('estimator/state', 'estimator'), ('controller/actuator_force', 'controller')]), lines[0]
         assert lines[0].endswith('; pick another --domain-id or omit it')
     finally:
         first.send_signal(signal.SIGTERM)
