@@ -30,7 +30,7 @@ while [ $# -gt 0 ]; do
   case $flag in
     --json) json=1; shift; continue ;;
     --overwrite) overwrite=1; shift; continue ;;
-    --help|-h) sed -n '2,21p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
+    --help|-h) sed -n '2,19p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
     --line|--speed|--spans|--pantograph|--control|--threshold|--seed|--mode|--rtf|--distance|--out|--domain-id|--control-period-steps) ;;
     *) die "unknown flag '$flag' (see --help)" ;;
   esac
