@@ -126,26 +126,29 @@ keep_partial() {  # the recording of a run that did not finish stays under its .
 }
 cleanup() { stop_all; rm -rf "$tmp"; }
 pid_of() { local i; for i in "${!pids[@]}"; do [ "${names[$i]}" = "$1" ] && echo "${pids[$i]}"; done; }
-others_alive() { local pid; for pid in "${pids[@]}"; do [ "$pid" = "$1" ] && continue; kill -0 "$pid" 2>/dev/null && return 0; done; return 1; }
-stop_loop_first() {  # stop_loop_first TENTHS: stop every node in TENTHS/10 s, none inside a callback
+stop_loop_first() {  # stop_loop_first TENTHS: SIGINT to every node, none inside a callback; wait up to TENTHS/10 s
   # A node stopped inside a callback raises "context is invalid" from its publisher (node_support.run_node
-  # does not catch it); an idle one exits quietly. So the sensors are frozen (SIGSTOP): the loop starves
-  # (no measurement, estimate or force) and every other node is idle when it gets SIGINT. Then the
-  # sensors resume, finish the callback they were frozen in, and get SIGINT idle too.
-  local sensors pid tenths=0 budget=$1
+  # does not catch it); an idle one exits quietly. So the sensors are frozen (SIGSTOP) first: the loop
+  # starves (no measurement, estimate or force) and every other node is idle when it gets SIGINT. Once
+  # those can no longer publish, the sensors resume, finish the callback they were frozen in, and get
+  # SIGINT idle too. All shut down in parallel.
+  local sensors pid budget=$1
   sensors=$(pid_of sensors)
-  if [ -n "$sensors" ] && kill -STOP "$sensors" 2>/dev/null; then sleep 0.2; tenths=2; fi
+  if [ -n "$sensors" ] && kill -STOP "$sensors" 2>/dev/null; then sleep 0.2; budget=$(( budget - 2 )); fi
   for pid in "${pids[@]}"; do [ "$pid" = "$sensors" ] || kill -INT "$pid" 2>/dev/null; done
-  while others_alive "$sensors" && [ $tenths -lt $(( budget - 6 )) ]; do sleep 0.1; tenths=$(( tenths + 1 )); done
-  if [ -n "$sensors" ]; then kill -CONT "$sensors" 2>/dev/null; sleep 0.1; kill -INT "$sensors" 2>/dev/null; tenths=$(( tenths + 1 )); fi
-  wait_exit $(( budget - tenths ))
+  if [ -n "$sensors" ]; then
+    sleep 0.3; kill -CONT "$sensors" 2>/dev/null; sleep 0.1; kill -INT "$sensors" 2>/dev/null; budget=$(( budget - 4 ))
+  fi
+  wait_exit "$budget"
 }
 alive_names() { local i; for i in "${!pids[@]}"; do kill -0 "${pids[$i]}" 2>/dev/null && printf '%s ' "${names[$i]}"; done; }
 on_signal() {  # INT/TERM to this script: all nodes stopped within 3 s (SIGKILL for any still alive then)
   trap '' INT TERM
   [ -n "$waiter" ] && kill "$waiter" 2>/dev/null
-  if ! stop_loop_first 26; then
-    echo "$prog: warning: $(alive_names)did not stop within 2.6 s of the signal: killed" >&2
+  local left=''
+  stop_loop_first 28 || left=$(alive_names)
+  if [ -n "$left" ]; then
+    echo "$prog: warning: ${left}did not stop within 2.8 s of the signal: killed" >&2
     signal_all CONT; signal_all KILL
   fi
   wait 2>/dev/null
