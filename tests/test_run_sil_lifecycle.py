@@ -32,10 +32,22 @@ def _start(*flags, stderr_path):
                             start_new_session=True)
 
 
+def _kill_group(process):
+    """SIGKILL the script's whole process group: a failed test must not leave nodes running."""
+    try:
+        os.killpg(process.pid, signal.SIGKILL)
+    except ProcessLookupError:
+        pass
+
+
 def _run(*flags, timeout=120):
-    completed = subprocess.run(['bash', str(SCRIPT), *map(str, flags)], capture_output=True, text=True,
-                               env=_env(), cwd=REPO, timeout=timeout)
-    return completed.returncode, completed.stdout, completed.stderr
+    process = subprocess.Popen(['bash', str(SCRIPT), *map(str, flags)], stdout=subprocess.PIPE,
+                               stderr=subprocess.PIPE, text=True, env=_env(), cwd=REPO, start_new_session=True)
+    try:
+        stdout, stderr = process.communicate(timeout=timeout)
+    finally:
+        _kill_group(process)
+    return process.returncode, stdout, stderr
 
 
 def _wait_for_text(path, text, process, timeout=90):
@@ -108,7 +120,11 @@ def test_signal_to_the_script_stops_every_node_and_finalises_the_recording(tmp_p
     log = tmp_path / 'stderr.txt'
     domain = _free_domain()
     process = _start(*WHOLE_LINE, '--out', out, '--domain-id', domain, stderr_path=log)
-    _wait_for_steps(domain, 50, process)          # the loop runs: stopped mid-run, not during start-up
+    try:
+        _wait_for_steps(domain, 50, process)      # the loop runs: stopped mid-run, not during start-up
+    except BaseException:
+        _kill_group(process)
+        raise
     children = [pid for pid in _group_members(process.pid) if pid != process.pid]
     assert len(children) >= 5, children          # plant, recorder, sensors, estimator, controller
     process.send_signal(signal_number)
@@ -183,7 +199,10 @@ def test_a_second_run_on_a_taken_domain_is_refused_naming_it(tmp_path):
         assert lines[0].endswith('; pick another --domain-id or omit it')
     finally:
         first.send_signal(signal.SIGTERM)
-        first.wait(timeout=10)
+        try:
+            first.wait(timeout=10)
+        finally:
+            _kill_group(first)
     assert first.returncode == 143
 
 
