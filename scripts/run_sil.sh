@@ -10,7 +10,8 @@
 #
 #   scripts/run_sil.sh [--line NAME] [--speed KMH] [--spans N] [--pantograph NAME] [--control on|off]
 #                      [--threshold on|off] [--seed N] [--mode lockstep|paced] [--rtf X] [--distance M]
-#                      [--control-period-steps M] [--out runs/NAME.mcap] [--overwrite] [--domain-id N] [--json]
+#                      [--control-period-steps M] [--catenary-stiffness N_PER_M] [--out runs/NAME.mcap] [--overwrite]
+#                      [--domain-id N] [--json]
 #
 # Bad flags: one line on stderr, exit 2. A node that dies before the plant finishes stops the run
 # with that node's exit status (a refused parameter is 2). Without --domain-id a ROS domain nobody
@@ -23,7 +24,7 @@ prog=run_sil.sh
 die() { echo "$prog: error: $*" >&2; exit 2; }
 
 line=beijing_tianjin speed=280 spans=12 pantograph=dsa380 control=on threshold=off seed=0 mode=lockstep rtf=1
-distance=0 period=1 out='' domain='' json=0 overwrite=0
+distance=0 period=1 out='' domain='' json=0 overwrite=0 stiffness=''
 recorder_idle_s=1.0 recorder_drain_s=10   # the recorder stops 1 s after the last loop message; give up after 10 s
 while [ $# -gt 0 ]; do
   flag=$1
@@ -31,7 +32,7 @@ while [ $# -gt 0 ]; do
     --json) json=1; shift; continue ;;
     --overwrite) overwrite=1; shift; continue ;;
     --help|-h) sed -n '2,19p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
-    --line|--speed|--spans|--pantograph|--control|--threshold|--seed|--mode|--rtf|--distance|--out|--domain-id|--control-period-steps) ;;
+    --line|--speed|--spans|--pantograph|--control|--threshold|--seed|--mode|--rtf|--distance|--out|--domain-id|--control-period-steps|--catenary-stiffness) ;;
     *) die "unknown flag '$flag' (see --help)" ;;
   esac
   [ $# -ge 2 ] || die "$flag needs a value"
@@ -40,7 +41,7 @@ while [ $# -gt 0 ]; do
     --line) line=$value ;; --speed) speed=$value ;; --spans) spans=$value ;; --pantograph) pantograph=$value ;;
     --control) control=$value ;; --threshold) threshold=$value ;; --seed) seed=$value ;; --mode) mode=$value ;;
     --rtf) rtf=$value ;; --distance) distance=$value ;; --out) out=$value ;; --domain-id) domain=$value ;;
-    --control-period-steps) period=$value ;;
+    --control-period-steps) period=$value ;; --catenary-stiffness) stiffness=$value ;;
   esac
 done
 case $control in on|off) ;; *) die "--control '$control' must be on or off" ;; esac
@@ -54,6 +55,7 @@ is_number "$distance" || die "--distance '$distance' is not a number (m)"
 is_int "$spans" || die "--spans '$spans' is not a whole number"
 is_int "$seed" || die "--seed '$seed' is not a whole number"
 is_int "$period" || die "--control-period-steps '$period' is not a whole number"
+[ -z "$stiffness" ] || is_number "$stiffness" || die "--catenary-stiffness '$stiffness' is not a number (N/m)"
 [ -z "$domain" ] || { is_int "$domain" && [ "$domain" -le 101 ]; } || die "--domain-id '$domain' must be a whole number in [0, 101]"
 partial=''
 if [ -n "$out" ]; then   # refuse before anything starts: a refused run never touches an existing file
@@ -87,6 +89,12 @@ else
 fi
 export ROS_DOMAIN_ID=$domain
 tmp=$(mktemp -d "${TMPDIR:-/tmp}/panto_sil.XXXXXX")
+# k_bar, the estimator's and controller's catenary spring, is design data of the line: the stored
+# Eq. (9) fit when it was fitted on this very line, else fitted once now (panto design stiffness).
+if [ -z "$stiffness" ]; then
+  stiffness=$("$bin/panto" design stiffness --line "$line" --mean-only 2> "$tmp/stiffness.err") \
+    || { sed 's/^panto design: /run_sil.sh: /' "$tmp/stiffness.err" >&2; rm -rf "$tmp"; exit 2; }
+fi
 float() { "$bin/python" -c "import sys; print(repr(float(sys.argv[1])))" "$1"; }
 bool() { [ "$1" = on ] && echo true || echo false; }
 cat > "$tmp/flags.yaml" <<YAML
@@ -100,6 +108,7 @@ cat > "$tmp/flags.yaml" <<YAML
     control: $(bool "$control")
     threshold: $(bool "$threshold")
     control_period_steps: $period
+    catenary_stiffness: $(float "$stiffness")
 recorder:
   ros__parameters:
     mode: $mode

@@ -48,8 +48,9 @@ def partial_path(path):
 
 
 @contextlib.contextmanager
-def atomic_output(path, overwrite=False, *, what='output'):
-    """Yield the temporary path to write; on success move it onto ``path``, on an exception remove it.
+def atomic_output(path, overwrite=False, *, what='output', keep_partial=False):
+    """Yield the temporary path to write; on success move it onto ``path``, on an exception remove it
+    (or, with ``keep_partial``, leave it: the recording of a run that diverged or was interrupted).
 
     A stale ``NAME.partial.SUFFIX`` left by a killed run is replaced. Without ``overwrite`` a
     target that appeared while writing is not replaced: the error names the kept temporary.
@@ -72,7 +73,8 @@ def atomic_output(path, overwrite=False, *, what='output'):
                     f'{what} {target} appeared while writing; the new data is kept in {temporary}') from None
             temporary.unlink()
     except BaseException as error:
-        if not (isinstance(error, PantoInputError) and 'appeared while writing' in str(error)):
+        appeared = isinstance(error, PantoInputError) and 'appeared while writing' in str(error)
+        if not (appeared or (keep_partial and temporary.exists())):
             temporary.unlink(missing_ok=True)
         raise
     _fsync_folder(target.parent)

@@ -22,15 +22,18 @@ from panto_controller.control_law import ControllerSettings
 from panto_controller.design import write_gain_yaml
 from panto_controller.hinf_lmi import SynthesisError, check_design, evaluate_gain, paper_gain
 from panto_controller.stiffness_fit import write_stiffness_yaml
+from panto_msgs_py.config import config_dir
 from panto_msgs_py.errors import EXIT_BAD_INPUT, PantoInputError
+from panto_msgs_py.output_files import atomic_output, partial_path, prepare_output, safe_file_stem
 from panto_sim.metrics import STATISTIC_KEYS, compare_runs
 from panto_sim.plant import PlantDivergedError
 from panto_sim.workbench.design import (STIFFNESS_FIT_POINTS, STIFFNESS_FIT_SPANS, build_plant, catenary_stiffness,
+                                        check_scenario_limits,
                                         fit_catenary_stiffness, line_digest, scenario_gain, scenario_line,
                                         stiffness_fit_plant)
 from panto_sim.workbench.experiments import ExperimentOptions, experiment_table, run_paper_experiments, to_json
 from panto_sim.workbench.figures import plot_contact_force, plot_design_sweep
-from panto_sim.workbench.loop import run, save_npz
+from panto_sim.workbench.loop import run
 from panto_sim.workbench.mcap_run import run_to_mcap
 from panto_sim.workbench.report import DEFAULT_OUT_DIR, json_clean, report_runs
 from panto_sim.workbench.scenario import DEFAULT_LINE, DEFAULT_PANTOGRAPH, Scenario
@@ -114,6 +117,8 @@ def add_scenario_arguments(parser):
                         help='plant steps per control period (multi-rate)')
     parser.add_argument('--actuator', default=defaults.actuator, metavar='none|delay:STEPS|lag:S',
                         help='actuator dynamics between the commanded and the applied force (plant side)')
+    parser.add_argument('--allow-supercritical', action='store_true',
+                        help="run at or above the contact wire's wave speed sqrt(T/rho) (research)")
 
 
 def scenario_from_arguments(args):
@@ -123,7 +128,7 @@ def scenario_from_arguments(args):
                     presag_per_mille=args.presag_per_mille, seed=args.seed, control=args.control,
                     threshold=args.threshold, control_period_steps=args.control_period_steps, actuator=args.actuator,
                     analysis_spans=args.analysis_spans, gain_file=args.gain,
-                    catenary_stiffness_N_per_m=args.catenary_stiffness)
+                    catenary_stiffness_N_per_m=args.catenary_stiffness, allow_supercritical=args.allow_supercritical)
 
 
 def _print(summary, as_json):
@@ -135,27 +140,47 @@ def _print(summary, as_json):
     print('\n'.join(markdown_table(rows, ['quantity', 'value'])))
 
 
+def _warn(command, lines):
+    for line in lines:
+        print(f'panto {command}: warning: {line}', file=sys.stderr)
+
+
 def cmd_simulate(args):
     scenario = scenario_from_arguments(args)
+    _warn('simulate', check_scenario_limits(scenario))
     out = pathlib.Path(args.out) if args.out else None
+    plot = None if args.no_plot else pathlib.Path(args.plot) if args.plot else \
+        REPO_RUNS / f'simulate_{safe_file_stem(scenario_line(scenario).name, "line name")}_{scenario.speed_kmh:g}kmh.png'
+    # every output is checked before the run (a refused run never touches an existing file) and
+    # written to NAME.partial.SUFFIX, moved onto NAME only when complete
     if out is not None:
         if out.suffix not in ('.mcap', '.npz'):
             raise PantoInputError(f'--out {out}: the run is written as NAME.mcap (recording) or NAME.npz (arrays)')
-        out.parent.mkdir(parents=True, exist_ok=True)
+        prepare_output(out, overwrite=args.overwrite, what='--out')
+    if plot is not None:
+        prepare_output(plot, overwrite=True, what='--plot')
     if out is not None and out.suffix == '.mcap':
-        result = run_to_mcap(scenario, out, progress=not args.json)
+        try:
+            with atomic_output(out, overwrite=args.overwrite, what='--out', keep_partial=True) as temporary:
+                result = run_to_mcap(scenario, temporary, progress=not args.json)
+        except (PlantDivergedError, KeyboardInterrupt):
+            print(f'panto simulate: the recording of the unfinished run is kept in {partial_path(out)}',
+                  file=sys.stderr)
+            raise
     else:
         result = run(scenario, progress=not args.json)
     summary = dict(result.statistics)
     if out is not None:
         if out.suffix == '.npz':
-            save_npz(result, out)
+            with atomic_output(out, overwrite=args.overwrite, what='--out') as temporary:
+                with open(temporary, 'wb') as stream:         # a file object: numpy appends no suffix
+                    result.series.save_npz(stream)
         summary['out'] = str(out)
-    if not args.no_plot:
+    if plot is not None:
         plant = result.plant
-        plot = pathlib.Path(args.plot) if args.plot else REPO_RUNS / f'simulate_{plant.line.name}_{scenario.speed_kmh:g}kmh.png'
-        plot_contact_force(plot, [result.series], ['controlled' if scenario.control else 'passive'],
-                           f'{plant.line.name}, {plant.pantograph.name}, {scenario.speed_kmh:g} km/h')
+        with atomic_output(plot, overwrite=True, what='--plot') as temporary:
+            plot_contact_force(temporary, [result.series], ['controlled' if scenario.control else 'passive'],
+                               f'{plant.line.name}, {plant.pantograph.name}, {scenario.speed_kmh:g} km/h')
         summary['plot'] = str(plot)
     _print(summary, args.json)
     return 0
@@ -200,10 +225,12 @@ def cmd_design_stiffness(args):
     if args.mean_only:
         print(repr(catenary_stiffness(Scenario(line=args.line))))
         return 0
+    # the default file is named after the line, a name checked to be a plain file stem when loaded
+    out = pathlib.Path(args.out) if args.out else config_dir() / 'stiffness' / f'{safe_file_stem(line.name)}.yaml'
+    prepare_output(out, overwrite=args.overwrite, what='stiffness file')
     plant = stiffness_fit_plant(line, spans=args.spans)
     fit = fit_catenary_stiffness(plant, points=args.points)
-    out = pathlib.Path(args.out or f'config/stiffness/{line.name}.yaml')
-    write_stiffness_yaml(out, fit, line.name, meta={
+    write_stiffness_yaml(out, fit, line.name, overwrite=args.overwrite, meta={
         'spans': plant.scenario.spans, 'points': args.points, 'element_length_m': plant.scenario.element_length_m,
         'line_digest': line_digest(line),
         'source': 'panto design stiffness (FE point-load stiffness of the central span)'})
@@ -232,8 +259,10 @@ def cmd_design_controller(args):
     design = gain.design
     check = check_design(design)
     line_name = scenario_line(scenario).name
-    out = pathlib.Path(args.out or f'config/gains/{line_name}_{design.model.pantograph_name}.yaml')
-    write_gain_yaml(out, design, meta={'line': line_name, 'speed_kmh': args.speed})
+    out = pathlib.Path(args.out) if args.out else config_dir() / 'gains' / (
+        f'{safe_file_stem(line_name)}_{safe_file_stem(design.model.pantograph_name)}.yaml')
+    prepare_output(out, overwrite=args.overwrite, what='gain file')
+    write_gain_yaml(out, design, overwrite=args.overwrite, meta={'line': line_name, 'speed_kmh': args.speed})
     paper = evaluate_gain(design.model, paper_gain())
     summary = {'K': list(gain.K), 'gamma': gain.gamma, 'catenary_stiffness_N_per_m': k_bar,
                'closed_loop_poles': [[p.real, p.imag] for p in design.poles], 'hurwitz': bool(check.hurwitz),
@@ -284,7 +313,8 @@ def design_sweep(args, out_png):
 
 
 def cmd_report(args):
-    report, lines = report_runs(args.runs, out_dir=args.out_dir, name=args.name, figures=not args.no_figures)
+    report, lines = report_runs(args.runs, out_dir=args.out_dir, name=args.name, figures=not args.no_figures,
+                                overwrite=args.overwrite)
     if args.json:
         print(json.dumps(report, indent=2, allow_nan=False))
     else:
@@ -304,6 +334,7 @@ def make_parser():
                                  help='write the run: NAME.mcap (the graph\'s topics, replayable) or NAME.npz (arrays)')
     simulate_parser.add_argument('--plot', default=None, help='PNG of contact force vs position (default under runs/)')
     simulate_parser.add_argument('--no-plot', action='store_true', help='do not write the PNG')
+    simulate_parser.add_argument('--overwrite', action='store_true', help='replace an existing --out file')
     simulate_parser.set_defaults(handler=cmd_simulate)
 
     validate_parser = commands.add_parser('validate', help='validate the model against a standard')
@@ -334,6 +365,7 @@ def make_parser():
     stiffness_parser.add_argument('--mean-only', action='store_true',
                                   help='print k_bar (N/m) as the runs use it (the stored fit when it matches the '
                                        'line, else fitted now) and write nothing')
+    stiffness_parser.add_argument('--overwrite', action='store_true', help='replace an existing stiffness file')
     stiffness_parser.add_argument('--json', action='store_true')
     stiffness_parser.set_defaults(handler=cmd_design_stiffness)
     controller_parser = design_commands.add_parser('controller', help='synthesise the multi-objective H-infinity gain')
@@ -349,6 +381,7 @@ def make_parser():
     controller_parser.add_argument('--out', default=None, help='gain YAML (default config/gains/LINE_PANTOGRAPH.yaml)')
     controller_parser.add_argument('--sweep', action='store_true', help='also sweep (u_max, rho): sigma(F) vs RMS force')
     controller_parser.add_argument('--sweep-out', default='runs/design_sweep.png')
+    controller_parser.add_argument('--overwrite', action='store_true', help='replace an existing gain file')
     controller_parser.add_argument('--json', action='store_true')
     controller_parser.set_defaults(handler=cmd_design_controller)
 
@@ -360,6 +393,7 @@ def make_parser():
     report_parser.add_argument('--name', default=None, help='file name stem of the outputs (default report_<first run>)')
     report_parser.add_argument('--json', action='store_true', help='print one JSON object on stdout')
     report_parser.add_argument('--no-figures', action='store_true', help='do not write the PNG figures')
+    report_parser.add_argument('--overwrite', action='store_true', help='replace existing outputs of the same name')
     report_parser.set_defaults(handler=cmd_report)
     return parser
 

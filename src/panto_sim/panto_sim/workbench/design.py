@@ -24,8 +24,9 @@ from panto_controller.stiffness_fit import fit_gaussian_stiffness, load_stiffnes
 from panto_msgs_py.config import config_dir
 from panto_msgs_py.errors import PantoInputError
 from panto_msgs_py.pantograph import load_pantograph
-from panto_sim.params import PlantScenario, load_line
+from panto_sim.params import PlantScenario, check_speed_against_wave_speed, load_line
 from panto_sim.plant import Plant
+from panto_sim.resources import check_run_memory, estimate_run_bytes, run_size
 
 #: The stiffness fit is made on a 12-span model (the default scenario): the central span is then
 #: five spans from either anchor, where the statics no longer see the ends.
@@ -42,9 +43,27 @@ def scenario_line(scenario):
     return line
 
 
+def check_scenario_limits(scenario, line=None):
+    """Refuse what the machine or the physics cannot run; returns the warnings (one line each).
+
+    * memory: the histories and the FE model, estimated from the sizes before anything is built,
+      against half of the memory available (panto_sim.resources);
+    * speed: at or above the contact wire's wave speed sqrt(T/rho) the model is outside its regime
+      (refused unless ``allow_supercritical``); above 70 % of it (EN 50119), a warning.
+    """
+    line = scenario_line(scenario) if line is None else line
+    steps, dofs, supports = run_size(line, scenario.plant_scenario())
+    check_run_memory(estimate_run_bytes(steps, dofs, load_pantograph(scenario.pantograph).mass_count, supports),
+                     what=f'speed={scenario.speed_kmh:g} km/h, spans={scenario.spans}, dt={scenario.dt_s:g} s')
+    warning = check_speed_against_wave_speed(line, scenario.speed_kmh, allow_supercritical=scenario.allow_supercritical)
+    return [warning] if warning else []
+
+
 def build_plant(scenario):
-    """The plant of ``scenario`` (panto_sim.plant.Plant)."""
-    return Plant(scenario_line(scenario), load_pantograph(scenario.pantograph), scenario.plant_scenario())
+    """The plant of ``scenario`` (panto_sim.plant.Plant), after :func:`check_scenario_limits`."""
+    line = scenario_line(scenario)
+    check_scenario_limits(scenario, line)
+    return Plant(line, load_pantograph(scenario.pantograph), scenario.plant_scenario())
 
 
 def line_digest(line):

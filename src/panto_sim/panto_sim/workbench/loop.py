@@ -13,7 +13,6 @@ and u_k is held on the last mass over the next m plant steps. With ``control`` o
 the estimator still run (so the estimator's accuracy can be judged) but u = 0: the passive pantograph.
 """
 import dataclasses
-import pathlib
 import typing
 
 from panto_controller.actuation import derive_thresholds
@@ -27,7 +26,7 @@ from panto_sim.lockstep import last_step
 from panto_sim.offline import RunResult, simulate
 from panto_sim.plant import PlantDivergedError
 from panto_sim.sensors import SensorStage
-from panto_sim.workbench.design import build_plant, catenary_stiffness, scenario_gain
+from panto_sim.workbench.design import build_plant, catenary_stiffness, check_scenario_limits, scenario_gain
 from panto_sim.workbench.scenario import parse_actuator
 
 
@@ -75,6 +74,7 @@ class Result:
     thresholds_N: typing.Optional[tuple]
     catenary_stiffness_N_per_m: float
     plant: typing.Any
+    warnings: tuple = ()         # one line each (e.g. a speed above 70 % of the wave speed)
 
 
 def build_loop(scenario, plant, k_bar, gain, thresholds):
@@ -132,6 +132,7 @@ def run(scenario, *, progress=False, on_step=None, plant=None, mcap_writer=None)
     ``mcap_writer``: a callable ``(plant, scenario, gain, k_bar, thresholds) -> writer`` whose
     ``on_step`` is called every step and which is closed at the end, also on failure.
     """
+    warnings = tuple(check_scenario_limits(scenario))
     plant = build_plant(scenario) if plant is None else plant
     k_bar = catenary_stiffness(scenario)
     gain = scenario_gain(scenario, k_bar)
@@ -159,14 +160,5 @@ def run(scenario, *, progress=False, on_step=None, plant=None, mcap_writer=None)
         if writer is not None:
             writer.close(status)
     return Result(scenario=scenario, statistics=statistics_of(scenario, series, gain, k_bar, plant), series=series,
-                  gain=gain, thresholds_N=thresholds, catenary_stiffness_N_per_m=k_bar, plant=plant)
-
-
-def save_npz(result, path):
-    """The time series of ``result`` as a compressed NumPy archive."""
-    path = pathlib.Path(path)
-    if path.suffix != '.npz':
-        raise PantoInputError(f'--out {path}: an archive of arrays must end in .npz')
-    result.series.save_npz(path)
-    return path
-
+                  gain=gain, thresholds_N=thresholds, catenary_stiffness_N_per_m=k_bar, plant=plant,
+                  warnings=warnings)

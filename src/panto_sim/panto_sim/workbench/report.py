@@ -27,6 +27,7 @@ from mcap.exceptions import McapError
 
 from panto_msgs_py import topics as T
 from panto_msgs_py.errors import PantoInputError
+from panto_msgs_py.output_files import atomic_output, prepare_output, safe_file_stem
 from panto_msgs_py.recording import read_run
 from panto_msgs_py.topics import resolve_topic_name
 from panto_sim.metrics import (DEFAULT_ANALYSIS_SPANS, STATISTIC_KEYS, central_section, compare_runs, lowpass, rms,
@@ -327,7 +328,16 @@ def build_report(paths):
 
 # ----------------------------------------------------------------------------------- figures
 
-def write_figures(runs, report, out_dir, stem):
+FIGURE_KINDS = ('contact_force', 'spectra', 'estimates')
+
+
+def _save(figure, path, overwrite):
+    with atomic_output(path, overwrite=overwrite, what='report output') as temporary:
+        save_figure(figure, temporary)
+    return str(path)
+
+
+def write_figures(runs, report, out_dir, stem, overwrite=False):
     """Contact force vs position, spectra, estimate vs truth of the complete runs; returns the PNG paths written."""
     plt = pyplot()
     out_dir = pathlib.Path(out_dir)
@@ -350,7 +360,7 @@ def write_figures(runs, report, out_dir, stem):
     axis.legend(loc='upper right', fontsize=8)
     axis.grid(True, linewidth=0.3)
     figure.tight_layout()
-    written.append(save_figure(figure, out_dir / f'{stem}_contact_force.png'))
+    written.append(_save(figure, out_dir / f'{stem}_contact_force.png', overwrite))
 
     figure, axes = plt.subplots(1, 2, figsize=(10, 4))
     for run in runs:
@@ -370,7 +380,7 @@ def write_figures(runs, report, out_dir, stem):
         if axis.lines:
             axis.legend(fontsize=8)
     figure.tight_layout()
-    written.append(save_figure(figure, out_dir / f'{stem}_spectra.png'))
+    written.append(_save(figure, out_dir / f'{stem}_spectra.png', overwrite))
 
     with_estimates = [(run, run.estimates()) for run in runs if run.estimates() is not None]
     if with_estimates:
@@ -390,7 +400,7 @@ def write_figures(runs, report, out_dir, stem):
         axes[-1, 1].set_xlabel('time [s]')
         figure.suptitle(f'estimate vs truth: {run.name}')
         figure.tight_layout()
-        written.append(save_figure(figure, out_dir / f'{stem}_estimates.png'))
+        written.append(_save(figure, out_dir / f'{stem}_estimates.png', overwrite))
     return written
 
 
@@ -463,21 +473,23 @@ def json_clean(value):
     return value
 
 
-def report_runs(paths, *, out_dir=None, name=None, figures=True):
+def report_runs(paths, *, out_dir=None, name=None, figures=True, overwrite=False):
     """``panto report``: read, analyse and compare ``paths``; write the figures and the Markdown summary.
 
-    Returns ``(report dict, Markdown lines)``; raises :class:`PantoInputError` (one line) on bad input.
+    Every output is checked first (an existing one is refused unless ``overwrite``) and written to a
+    temporary name, moved into place when complete. Returns ``(report dict, Markdown lines)``;
+    raises :class:`PantoInputError` (one line) on bad input.
     """
     runs, report = build_report(paths)
     out_dir = pathlib.Path(out_dir) if out_dir else DEFAULT_OUT_DIR
-    stem = name or ('report_' + '_vs_'.join(run.name for run in runs[:3]))
-    try:
-        out_dir.mkdir(parents=True, exist_ok=True)
-    except OSError as error:
-        raise PantoInputError(f'--out-dir {out_dir}: {error.strerror}') from None
-    report['figures'] = write_figures(runs, report, out_dir, stem) if figures else []
+    stem = safe_file_stem(name, '--name') if name else 'report_' + '_vs_'.join(run.name for run in runs[:3])
     summary = out_dir / f'{stem}.md'
+    targets = [summary] + ([out_dir / f'{stem}_{kind}.png' for kind in FIGURE_KINDS] if figures else [])
+    for target in targets:
+        prepare_output(target, overwrite=overwrite, what='report output')
+    report['figures'] = write_figures(runs, report, out_dir, stem, overwrite) if figures else []
     lines = format_report(report)
-    summary.write_text('\n'.join(lines) + '\n', encoding='utf-8')
+    with atomic_output(summary, overwrite=overwrite, what='report output') as temporary:
+        temporary.write_text('\n'.join(lines) + '\n', encoding='utf-8')
     report['summary'] = str(summary)
     return json_clean(report), lines

@@ -85,6 +85,7 @@ class Scenario:
     gain_K: typing.Optional[tuple] = None             # an explicit gain (e.g. the paper's printed K)
     catenary_stiffness_N_per_m: typing.Optional[float] = None   # k_bar; None = config/stiffness/<line>.yaml
     model_pantograph: typing.Optional[str] = None     # what the estimator and the design believe in
+    allow_supercritical: bool = False                 # run at or above the contact wire's wave speed (research)
     sensor_settings: SensorSettings = SensorSettings()
     estimator_settings: EstimatorSettings = EstimatorSettings()
     controller_settings: ControllerSettings = ControllerSettings()
@@ -110,6 +111,7 @@ class Scenario:
         object.__setattr__(self, 'seed', _whole('seed', self.seed, 0, 2 ** 63 - 1))
         _flag('control', self.control)
         _flag('threshold', self.threshold)
+        _flag('allow_supercritical', self.allow_supercritical)
         if self.threshold and not self.control:
             raise PantoInputError('threshold=on needs control=on (Eq. 25 processes the controller force)')
         if self.thresholds_N is not None:
