@@ -34,6 +34,7 @@ plant:
     wait_for_recorder: false
     graph_timeout_s: 60.0
     startup_settle_s: 1.5
+    allow_supercritical: false
     analysis_spans: 2
 sensors:
   ros__parameters:

@@ -11,7 +11,7 @@
 #   scripts/run_sil.sh [--line NAME] [--speed KMH] [--spans N] [--pantograph NAME] [--control on|off]
 #                      [--threshold on|off] [--seed N] [--mode lockstep|paced] [--rtf X] [--distance M]
 #                      [--control-period-steps M] [--catenary-stiffness N_PER_M] [--out runs/NAME.mcap] [--overwrite]
-#                      [--domain-id N] [--json]
+#                      [--domain-id N] [--allow-supercritical] [--json]
 #
 # Bad flags: one line on stderr, exit 2. A node that dies before the plant finishes stops the run
 # with that node's exit status (a refused parameter is 2). Without --domain-id a ROS domain nobody
@@ -24,13 +24,14 @@ prog=run_sil.sh
 die() { echo "$prog: error: $*" >&2; exit 2; }
 
 line=beijing_tianjin speed=280 spans=12 pantograph=dsa380 control=on threshold=off seed=0 mode=lockstep rtf=1
-distance=0 period=1 out='' domain='' json=0 overwrite=0 stiffness=''
+distance=0 period=1 out='' domain='' json=0 overwrite=0 stiffness='' supercritical=false
 recorder_idle_s=1.0 recorder_drain_s=10   # the recorder stops 1 s after the last loop message; give up after 10 s
 while [ $# -gt 0 ]; do
   flag=$1
   case $flag in
     --json) json=1; shift; continue ;;
     --overwrite) overwrite=1; shift; continue ;;
+    --allow-supercritical) supercritical=true; shift; continue ;;
     --help|-h) sed -n '2,19p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
     --line|--speed|--spans|--pantograph|--control|--threshold|--seed|--mode|--rtf|--distance|--out|--domain-id|--control-period-steps|--catenary-stiffness) ;;
     *) die "unknown flag '$flag' (see --help)" ;;
@@ -117,6 +118,7 @@ plant:
     mode: $mode
     real_time_factor: $(float "$rtf")
     distance_m: $(float "$distance")
+    allow_supercritical: $supercritical
 YAML
 if [ -n "$out" ]; then
   printf '    wait_for_recorder: true\n' >> "$tmp/flags.yaml"

@@ -173,9 +173,17 @@ def test_existing_out_is_refused_untouched_and_overwrite_replaces_it(tmp_path):
 @pytest.mark.parametrize('flags,line', [
     (['--distance', '0.0001'], 'plant: error: distance_m=0.0001 m / duration_s=0.0 s is less than one step'),
     (['--distance', '1e9'], 'plant: error: distance_m=1000000000.0 m is outside the allowed range [0, 1e+06] m'),
+    (['--line', 'en50318_2002', '--pantograph', 'en50318_2002', '--speed', '450'],
+     "plant: error: speed=450 km/h is at or above the contact wire's wave speed 438.2 km/h (sqrt(T/rho)) of line "
+     'en50318_2002; pass --allow-supercritical to run it anyway'),
+    (['--speed', '1', '--spans', '400', '--distance', '0'], None),      # memory: checked below
 ])
 def test_a_refused_plant_parameter_is_the_only_line(flags, line):
     rc, stdout, err = _run('--spans', '3', *flags, timeout=60)
+    if line is None:       # 400 spans at 1 km/h: 1.4e8 steps of histories, more than half the machine's memory
+        assert (rc, stdout) == (2, '') and len(err.splitlines()) == 1, err
+        assert err.startswith('plant: error: ') and 'speed=1 km/h, spans=400, dt=0.001 s' in err
+        return
     assert (rc, stdout, err) == (2, '', line + '\n')
 
 

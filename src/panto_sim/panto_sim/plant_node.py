@@ -50,8 +50,9 @@ from panto_msgs_py.pantograph import load_pantograph
 from panto_sim.actuator import ActuatorModel
 from panto_sim.lockstep import LockstepScheduler, LockstepSettings, last_step
 from panto_sim.metrics import central_section, en50318_statistics
-from panto_sim.params import PlantScenario, load_line
+from panto_sim.params import PlantScenario, check_speed_against_wave_speed, load_line
 from panto_sim.plant import Plant, PlantDivergedError
+from panto_sim.resources import check_run_memory, estimate_run_bytes, run_size
 
 GRAPH = ((topics.PANTOGRAPH_STATE, 'sub', 1), (topics.DISPLACEMENT, 'sub', 1), (topics.ESTIMATOR_STATE, 'sub', 1),
          (topics.ACTUATOR_FORCE, 'pub', 1), (topics.ACTUATOR_FORCE, 'sub', 2))
@@ -94,16 +95,25 @@ class PlantParameters(ScenarioParameters):
     # starting on 2 cores): a force published into that gap is lost.
     startup_settle_s: float = param_field(1.5, 'extra wall-clock wait after the graph is complete (DDS matching)',
                                           's', 0.0, 60.0, read_only=True)
+    allow_supercritical: bool = param_field(False, "run at or above the contact wire's wave speed sqrt(T/rho) "
+                                                   '(research; refused otherwise)', read_only=True)
     analysis_spans: int = param_field(2, 'spans of the EN 50318 analysis section, centred on the line', '', 1, 400,
                                       read_only=True)
 
 
-def build_plant(p):
-    """The plant core the scenario parameters describe."""
+def build_plant(p, log):
+    """The plant core the scenario parameters describe, after the speed and memory limits (as offline)."""
     scenario = PlantScenario(speed_kmh=p.speed, spans=p.spans, dt_s=p.dt, element_length_m=p.element_length,
                              unevenness_amplitude_m=p.unevenness_amplitude,
                              unevenness_wavelength_m=p.unevenness_wavelength)
-    return Plant(load_line(p.line), load_pantograph(p.pantograph), scenario)
+    line, pantograph = load_line(p.line), load_pantograph(p.pantograph)
+    steps, dofs, supports = run_size(line, scenario)
+    check_run_memory(estimate_run_bytes(steps, dofs, pantograph.mass_count, supports),
+                     what=f'speed={p.speed:g} km/h, spans={p.spans}, dt={p.dt:g} s')
+    warning = check_speed_against_wave_speed(line, p.speed, allow_supercritical=p.allow_supercritical)
+    if warning:
+        log.warning(warning)
+    return Plant(line, pantograph, scenario)
 
 
 class PlantNode(Node):
@@ -114,7 +124,7 @@ class PlantNode(Node):
         self.params = p = declare_node_parameters(self, PlantParameters, argv)
         default_use_sim_time(self)
         self.dt_ns = check_dt_ns(p)
-        self.plant = plant = build_plant(p)
+        self.plant = plant = build_plant(p, self.get_logger())
         self.actuator = ActuatorModel(p.actuator_model, plant.dt, p.actuator_delay_steps, p.actuator_time_constant)
         m = p.control_period_steps
         self.last_step = last = last_step(plant.total_steps, plant.speed, plant.dt, p.distance_m, p.duration_s)
