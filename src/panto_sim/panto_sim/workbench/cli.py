@@ -117,6 +117,8 @@ def add_scenario_arguments(parser):
                         help='plant steps per control period (multi-rate)')
     parser.add_argument('--actuator', default=defaults.actuator, metavar='none|delay:STEPS|lag:S',
                         help='actuator dynamics between the commanded and the applied force (plant side)')
+    parser.add_argument('--distance', type=_float, default=0.0,
+                        help='stop after this distance travelled, m (default 0: the whole line)')
     parser.add_argument('--allow-supercritical', action='store_true',
                         help="run at or above the contact wire's wave speed sqrt(T/rho) (research)")
 
@@ -128,7 +130,8 @@ def scenario_from_arguments(args):
                     presag_per_mille=args.presag_per_mille, seed=args.seed, control=args.control,
                     threshold=args.threshold, control_period_steps=args.control_period_steps, actuator=args.actuator,
                     analysis_spans=args.analysis_spans, gain_file=args.gain,
-                    catenary_stiffness_N_per_m=args.catenary_stiffness, allow_supercritical=args.allow_supercritical)
+                    catenary_stiffness_N_per_m=args.catenary_stiffness, allow_supercritical=args.allow_supercritical,
+                    distance_m=args.distance)
 
 
 def _print(summary, as_json):
