@@ -114,22 +114,15 @@ def test_random_simulate_arguments(untouched, tmp_path_factory, flags, data):
     _panto(argv, folder)
 
 
-@settings(max_examples=30, **FUZZ_SETTINGS)
-@given(mutated_yaml(LINE_TEXT))
-def test_random_line_files(untouched, tmp_path_factory, content):
-    folder = tmp_path_factory.mktemp('line')
+@settings(max_examples=55, **FUZZ_SETTINGS)
+@given(st.sampled_from([('--line', LINE_TEXT), ('--pantograph', PANTOGRAPH_TEXT)]).flatmap(
+    lambda pair: st.tuples(st.just(pair[0]), mutated_yaml(pair[1]))))
+def test_random_line_and_pantograph_files(untouched, tmp_path_factory, flag_and_content):
+    flag, content = flag_and_content
+    folder = tmp_path_factory.mktemp('file')
     path = folder / 'fuzzed.yaml'
     path.write_bytes(content)
-    _panto(['simulate', *SHORT, '--line', path], folder)
-
-
-@settings(max_examples=25, **FUZZ_SETTINGS)
-@given(mutated_yaml(PANTOGRAPH_TEXT))
-def test_random_pantograph_files(untouched, tmp_path_factory, content):
-    folder = tmp_path_factory.mktemp('pantograph')
-    path = folder / 'fuzzed.yaml'
-    path.write_bytes(content)
-    _panto(['simulate', *SHORT, '--pantograph', path], folder)
+    _panto(['simulate', *SHORT, flag, path], folder)
 
 
 @pytest.fixture(scope='module')
