@@ -17,3 +17,22 @@ def run_tool(*args, timeout=600, env=None, cwd=None):
     command = [str(VENV_BIN / args[0]), *map(str, args[1:])]
     return subprocess.run(command, capture_output=True, text=True, timeout=timeout, env=full_env, cwd=cwd or REPO)
 
+
+
+def free_domain(exclude=()):
+    """A ROS domain on which nobody publishes the loop topics (panto_msgs_py.ros_graph_probe decides).
+
+    Tests that need a fixed --domain-id take one from here: agents and CI runs on this machine share
+    the domains, and a taken one is refused by run_sil.sh (as it must be).
+    """
+    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
+    for offset in range(30):
+        domain = 60 + (os.getpid() + 3 * offset) % 40
+        if domain in exclude:
+            continue
+        probe = subprocess.run([sys.executable, '-m', 'panto_msgs_py.ros_graph_probe', '--topics',
+                                'plant/pantograph_state,controller/actuator_force', '--wait', '1.0'],
+                               env={**env, 'ROS_DOMAIN_ID': str(domain)}, capture_output=True, text=True)
+        if probe.returncode == 0:
+            return domain
+    raise RuntimeError('no free ROS domain among 30 probed')

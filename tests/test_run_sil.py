@@ -6,7 +6,8 @@ import subprocess
 import numpy as np
 import pytest
 
-from panto_testing import REPO, run_tool
+from panto_sim.workbench import Scenario, run
+from panto_testing import REPO, free_domain, run_tool
 
 SCRIPT = REPO / 'scripts' / 'run_sil.sh'
 FLAGS = ['--speed', '300', '--spans', '4', '--distance', '100', '--seed', '3']
@@ -25,8 +26,9 @@ def _finish(process, timeout=120):
 
 
 def test_two_concurrent_graphs_on_different_domains_are_isolated_and_correct():
-    first = _start(*FLAGS, '--domain-id', '45', '--json')
-    second = _start(*FLAGS, '--domain-id', '46', '--json')
+    one = free_domain()
+    first = _start(*FLAGS, '--domain-id', str(one), '--json')
+    second = _start(*FLAGS, '--domain-id', str(free_domain(exclude=(one,))), '--json')
     results = [_finish(first), _finish(second)]
     summaries = []
     for rc, out, err in results:
@@ -35,10 +37,12 @@ def test_two_concurrent_graphs_on_different_domains_are_isolated_and_correct():
         assert summary['steps'] == summary['requested_steps'] == 1200
         assert all(value == 0 for value in summary['diagnostics'].values()), summary['diagnostics']
         summaries.append(summary)
-    # same scenario and seed: the same trace (k_bar may differ in the last ulp between processes)
+    # same scenario and seed: the same trace, and the offline run of that scenario (k_bar is an input now,
+    # the same float everywhere, so the synthesis gives the same gain in every process: bit for bit)
+    offline = run(Scenario(speed_kmh=300.0, spans=4, distance_m=100.0, seed=3, control=True)).statistics
     for key, value in summaries[0]['statistics'].items():
-        assert summaries[1]['statistics'][key] == pytest.approx(value, rel=1e-9, abs=1e-9), key
-    assert 20.0 < summaries[0]['statistics']['std_N'] < 30.0
+        assert summaries[1]['statistics'][key] == value, key
+        assert offline[key] == value, key
 
 
 def test_table_output_and_passive_run():

@@ -11,7 +11,7 @@ import time
 import pytest
 from mcap.reader import make_reader
 
-from panto_testing import REPO
+from panto_testing import REPO, free_domain
 
 SCRIPT = REPO / 'scripts' / 'run_sil.sh'
 SHORT = ['--spans', '3', '--distance', '20']          # 257 steps
@@ -102,23 +102,11 @@ def _wait_for_steps(domain, steps, process, timeout=90):
     return len(received)
 
 
-def _free_domain():
-    """A domain nobody publishes our loop topics on (the probe under test decides)."""
-    for offset in range(20):
-        domain = 60 + (os.getpid() + 3 * offset) % 40
-        probe = subprocess.run([sys.executable, '-m', 'panto_msgs_py.ros_graph_probe', '--topics',
-                                'plant/pantograph_state,controller/actuator_force', '--wait', '1.0'],
-                               env={**_env(), 'ROS_DOMAIN_ID': str(domain)}, capture_output=True, text=True)
-        if probe.returncode == 0:
-            return domain
-    pytest.skip('no free ROS domain found')
-
-
 @pytest.mark.parametrize('signal_number,status', [(signal.SIGTERM, 143), (signal.SIGINT, 130)], ids=['TERM', 'INT'])
 def test_signal_to_the_script_stops_every_node_and_finalises_the_recording(tmp_path, signal_number, status):
     out = tmp_path / 'run.mcap'
     log = tmp_path / 'stderr.txt'
-    domain = _free_domain()
+    domain = free_domain()
     process = _start(*WHOLE_LINE, '--out', out, '--domain-id', domain, stderr_path=log)
     try:
         _wait_for_steps(domain, 50, process)      # the loop runs: stopped mid-run, not during start-up
@@ -188,7 +176,7 @@ def test_a_refused_plant_parameter_is_the_only_line(flags, line):
 
 
 def test_a_second_run_on_a_taken_domain_is_refused_naming_it(tmp_path):
-    domain = _free_domain()
+    domain = free_domain()
     log = tmp_path / 'first.txt'
     # paced at 1/20 of real time: the 1.2 s of simulated time keep the first graph up ~25 s
     first = _start(*WHOLE_LINE, '--mode', 'paced', '--rtf', '0.05', '--domain-id', domain, stderr_path=log)
@@ -217,7 +205,7 @@ def test_a_second_run_on_a_taken_domain_is_refused_naming_it(tmp_path):
 def test_graph_probe_sees_a_real_publisher_and_names_it():
     import rclpy
     from panto_msgs_py import topics
-    domain = _free_domain()                      # the probe said 0: nobody publishes there
+    domain = free_domain()                      # the probe said 0: nobody publishes there
     spec = topics.TOPICS[topics.ACTUATOR_FORCE]
     context = rclpy.Context()
     rclpy.init(context=context, domain_id=domain)
