@@ -5,6 +5,7 @@
     panto design stiffness --line beijing_tianjin [--mean-only]
     panto design controller --line beijing_tianjin --speed 280 --u-max 100 --dx-max 0.01 --rho 300 [--sweep]
     panto experiment paper [--json]
+    panto campaign SPEC.yaml [--scheduler tcp://HOST:PORT] [--workers N] [--out DIR] [--overwrite] [--json]
     panto report RUN.mcap [OTHER.mcap ...] [--json]
 
 Each command builds a :class:`~panto_sim.workbench.Scenario` (or reads recordings) and calls the
@@ -24,6 +25,7 @@ from panto_controller.hinf_lmi import SynthesisError, check_design, evaluate_gai
 from panto_controller.stiffness_fit import write_stiffness_yaml
 from panto_msgs_py.errors import EXIT_BAD_INPUT, PantoInputError
 from panto_sim.metrics import STATISTIC_KEYS, compare_runs
+from panto_sim.workbench.campaign import DEFAULT_ROOT, CampaignError, load_spec, run_campaign
 from panto_sim.workbench.design import (STIFFNESS_FIT_POINTS, STIFFNESS_FIT_SPANS, build_plant, catenary_stiffness,
                                         fit_catenary_stiffness, line_digest, scenario_gain, scenario_line,
                                         stiffness_fit_plant)
@@ -177,10 +179,38 @@ def cmd_validate(args):
     return 0 if report['pass'] else 1
 
 
+def cmd_campaign(args):
+    campaign = load_spec(args.spec)
+    out = pathlib.Path(args.out) if args.out else DEFAULT_ROOT / campaign.name
+    result = run_campaign(campaign, out, scheduler=args.scheduler, workers=args.workers, overwrite=args.overwrite,
+                          progress=True)
+    summary = result.summary
+    if args.json:
+        print(json.dumps(summary))
+    else:
+        print(f"{summary['cases']} cases: {summary['ran']} ran, {summary['cached']} cached, {summary['failed']} failed "
+              f"in {summary['wall_s']:.1f} s; {out}/results.parquet, results.csv, report.md")
+        for row in result.rows:
+            if row['error']:
+                print(f"failed {row['case_digest'][:12]}: {row['error']}")
+    return 1 if summary['failed'] else 0
+
+
+def _scheduler_address(text):
+    if not text.startswith(('tcp://', 'tls://', 'inproc://', 'ws://', 'wss://', 'ucx://')) or ':' not in text[6:]:
+        raise argparse.ArgumentTypeError(f'{text!r} must be a Dask scheduler address, e.g. tcp://127.0.0.1:8786')
+    return text
+
+
 def cmd_experiment(args):
     out_dir = pathlib.Path(args.out_dir)
-    options = ExperimentOptions(spans=args.spans, seeds=args.seeds, out_dir=out_dir, progress=not args.json)
-    report = run_paper_experiments(options)
+    options = ExperimentOptions(spans=args.spans, seeds=args.seeds, out_dir=out_dir, progress=not args.json,
+                                workers=args.workers, scheduler=args.scheduler)
+    try:
+        report = run_paper_experiments(options)
+    except CampaignError as error:
+        print(f'panto experiment: error: {error}', file=sys.stderr)
+        return 1
     table = experiment_table(report)
     out_dir.mkdir(parents=True, exist_ok=True)
     (out_dir / 'experiment_paper.md').write_text(table + '\n')
@@ -316,8 +346,24 @@ def make_parser():
     experiment_parser.add_argument('--spans', type=_count(3, 400), default=12, help='spans of the Beijing-Tianjin model')
     experiment_parser.add_argument('--seeds', type=_count(1, 50), default=3, help='sensor-noise seeds per controlled case')
     experiment_parser.add_argument('--out-dir', default='runs/experiment_paper', help='figures and tables go here')
+    experiment_parser.add_argument('--workers', type=_count(1, 512), default=None,
+                                   help='worker processes of the embedded Dask cluster (default: the cores)')
+    experiment_parser.add_argument('--scheduler', type=_scheduler_address, default=None,
+                                   help='run the campaign on the Dask cluster at this address instead')
     experiment_parser.add_argument('--json', action='store_true')
     experiment_parser.set_defaults(handler=cmd_experiment)
+
+    campaign_parser = commands.add_parser('campaign', help='a parameter study (YAML spec) on a Dask cluster')
+    campaign_parser.add_argument('spec', metavar='SPEC.yaml', help='name, base, grid and cases (Scenario keys)')
+    campaign_parser.add_argument('--scheduler', type=_scheduler_address, default=None,
+                                 help='address of a running Dask scheduler (default: an embedded LocalCluster)')
+    campaign_parser.add_argument('--workers', type=_count(1, 512), default=None,
+                                 help='worker processes of the embedded cluster (default: the number of cores)')
+    campaign_parser.add_argument('--out', default=None, help=f'results directory (default {DEFAULT_ROOT}/NAME/)')
+    campaign_parser.add_argument('--overwrite', action='store_true', help='discard the stored cases and run all again')
+    campaign_parser.add_argument('--json', action='store_true',
+                                 help='print {"cases", "ran", "cached", "failed", "wall_s"} on stdout')
+    campaign_parser.set_defaults(handler=cmd_campaign)
 
     design_parser = commands.add_parser('design', help='control design: stiffness fit (Eq. 9) or H-infinity gain')
     design_commands = design_parser.add_subparsers(dest='design_command', required=True,

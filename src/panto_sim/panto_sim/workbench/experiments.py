@@ -1,6 +1,8 @@
 """``panto experiment paper``: Zhang et al. 2019, Section IV, reproduced offline.
 
-Every case is a :class:`~panto_sim.workbench.Scenario` run by :func:`~panto_sim.workbench.run` on
+The cases are those of the campaign config/campaigns/paper.yaml (run by
+:func:`panto_sim.workbench.campaign.run_campaign`, stored and resumable); the side-by-side table is
+built from that campaign's stored results. Every case is a :class:`~panto_sim.workbench.Scenario` run by :func:`~panto_sim.workbench.run` on
 the Beijing-Tianjin line with the DSA380; every figure of merit comes from panto_sim.metrics.
 Every controlled run is repeated over several sensor-noise seeds and reported as mean and spread,
 so that a point or two is not mistaken for a result; the passive runs do not depend on the seed
@@ -12,14 +14,17 @@ import json
 import pathlib
 import sys
 import time
+import typing
 
 import numpy as np
 
-from panto_controller.actuation import derive_thresholds
 from panto_controller.control_law import ControllerSettings
 from panto_controller.hinf_lmi import paper_gain
-from panto_sim.metrics import (compare_runs, control_force_spectrum, count_actions, estimator_rmse_keys, inside,
-                               lowpass, run_figures)
+from panto_msgs_py.config import config_dir
+from panto_msgs_py.errors import PantoInputError
+from panto_sim.metrics import compare_runs, control_force_spectrum, estimator_rmse_keys, inside, lowpass
+from panto_sim.workbench.campaign import (DEFAULT_ROOT, CampaignError, case_digest, code_version, load_spec_mapping,
+                                          parse_spec, passive_twin, run_campaign, scenario_record)
 from panto_sim.workbench.design import build_plant
 from panto_sim.workbench.figures import pyplot, save_figure
 from panto_sim.workbench.loop import run
@@ -51,10 +56,10 @@ def compare(passive, active):
 
 
 def _controlled_entry(passive, active):
-    entry = compare(passive, active)
-    figures = active.statistics
-    entry['estimator_rmse'] = [figures['estimator_rmse'][key] for key in ESTIMATOR_RMSE_ORDER]
-    entry['dominant_frequency_Hz'] = figures['control_force_dominant_frequency_Hz']
+    """compare_runs of two statistics dicts plus the estimator RMSE (in ESTIMATOR_RMSE_ORDER) and the peak of u."""
+    entry = compare_runs(passive, active)
+    entry['estimator_rmse'] = [active['estimator_rmse'][key] for key in ESTIMATOR_RMSE_ORDER]
+    entry['dominant_frequency_Hz'] = active['control_force_dominant_frequency_Hz']
     return entry
 
 
@@ -78,79 +83,115 @@ class ExperimentOptions:
     design: ControllerSettings = ControllerSettings()
     figures: bool = True
     progress: bool = True
+    workers: typing.Optional[int] = None        # embedded Dask cluster size (default: the cores)
+    scheduler: typing.Optional[str] = None      # or the address of a running Dask scheduler
+    campaign_dir: typing.Optional[pathlib.Path] = None   # default runs/campaigns/<campaign name>
+
+
+def paper_campaign(options=ExperimentOptions()):
+    """config/campaigns/paper.yaml with ``options.spans`` as base.spans, seeds 0..seeds-1 for every case
+    and ``options.design`` as the controller settings (a non-default one renames the campaign)."""
+    path = pathlib.Path(config_dir()) / 'campaigns' / 'paper.yaml'
+    mapping = load_spec_mapping(path)
+    seeds = list(range(options.seeds))
+    base = dict(mapping['base'], spans=options.spans)
+    if options.design != ControllerSettings():
+        base['controller_settings'] = dataclasses.asdict(options.design)
+    variants = []
+    for case in mapping.get('cases') or []:
+        variant = {key: value for key, value in case.items() if key != 'seed'}
+        if variant not in variants:
+            variants.append(variant)
+    name = mapping['name']
+    if (options.spans, options.seeds, options.design) != (12, 3, ControllerSettings()):
+        name += f'_spans{options.spans}_seeds{options.seeds}' + (
+            '' if options.design == ControllerSettings() else '_design' + case_digest(Scenario(
+                controller_settings=options.design))[:8])
+    return parse_spec({'name': name, 'base': base, 'grid': dict(mapping['grid'], seed=seeds),
+                       'cases': [dict(variant, seed=seed) for variant in variants for seed in seeds]},
+                      where=str(path))
 
 
 def run_paper_experiments(options=ExperimentOptions()):
+    """The paper campaign's cases (stored, on Dask) and the report of their results: the one code path."""
     started = time.perf_counter()
     seeds = list(range(options.seeds))
+    campaign = paper_campaign(options)
+    outcome = run_campaign(campaign, options.campaign_dir or DEFAULT_ROOT / campaign.name, scheduler=options.scheduler,
+                           workers=options.workers, progress=options.progress, report=False)
+    failed = [row for row in outcome.rows if row['error']]
+    if failed:
+        raise CampaignError(f'{len(failed)} of the paper campaign\'s cases failed, e.g. {failed[0]["error"]}')
+    code = code_version()
+
+    def record(scenario):
+        found = outcome.records.get(case_digest(scenario, code))
+        if found is None:
+            raise PantoInputError(f'config/campaigns/paper.yaml: no case {scenario_record(scenario)} (the experiment '
+                                  'needs it)')
+        return found
+
+    def pair(scenario):
+        return record(passive_twin(scenario))['statistics'], record(scenario)['statistics']
+
     report = {'seeds': seeds, 'spans': options.spans, 'design': dataclasses.asdict(options.design),
               'estimator_rmse_order': list(ESTIMATOR_RMSE_ORDER), 'paper': PAPER}
-    figures = {}
-
-    def log(text):
-        if options.progress:
-            print(f'[{time.perf_counter() - started:6.1f} s] {text}', file=sys.stderr, flush=True)
-
     nominal = Scenario(spans=options.spans, control=True, controller_settings=options.design)
     threshold_entries = []
     for speed in SPEEDS:
         base = nominal.replace(speed_kmh=speed)
-        plant = build_plant(base)
-        passive = run(base.replace(control=False), plant=plant)
-        log(f'{speed:g} km/h passive: sigma = {passive.statistics["std_N"]:.2f} N')
         entries = []
         for seed in seeds:
-            active = run(base.replace(seed=seed), plant=plant)
+            passive, active = pair(base.replace(seed=seed))
             if 'gain' not in report:
-                report['gain'] = {'K': list(active.gain.K), 'gamma': active.gain.gamma,
-                                  'catenary_stiffness_N_per_m': active.catenary_stiffness_N_per_m}
+                report['gain'] = {'K': active['gain_K'], 'gamma': active['gain_gamma'],
+                                  'catenary_stiffness_N_per_m': active['catenary_stiffness_N_per_m']}
             entries.append(_controlled_entry(passive, active))
-            if seed == 0:
-                figures[speed] = (passive, active)
             if speed == 280.0:
-                thresholds = derive_thresholds(active.series.commanded_force_N[1:])
-                thresholded = run(base.replace(seed=seed, threshold=True, thresholds_N=thresholds), plant=plant)
-                t_entry = compare(passive, thresholded)
-                mask = inside(thresholded.series.position_m, thresholded.series.section_m)
-                actions, longest = count_actions(thresholded.series.commanded_force_N[mask], plant.dt)
-                t_entry.update({'actuator_actions': actions, 'longest_interval_s': longest,
-                                'u_s_N': thresholds[0], 'u_h_N': thresholds[1], 'u_l_N': thresholds[2]})
+                thresholded = record(base.replace(seed=seed, threshold=True))
+                t_entry = compare_runs(passive, thresholded['statistics'])
+                u_s, u_h, u_l = thresholded['thresholds_N']
+                t_entry.update({'actuator_actions': thresholded['statistics']['actuator_switches'],
+                                'longest_interval_s': thresholded['statistics']['actuator_longest_hold_s'],
+                                'u_s_N': u_s, 'u_h_N': u_h, 'u_l_N': u_l})
                 threshold_entries.append(t_entry)
-                if seed == 0:
-                    figures['threshold'] = (passive, active, thresholded)
         report[f'{speed:g}'] = _aggregate(entries)
         # Beyond the paper: its printed gain (Sec. IV-B) on this plant, with this estimator.
         paper = base.replace(gain_K=tuple(float(v) for v in paper_gain()))
-        report[f'paper_gain_{speed:g}'] = _aggregate([compare(passive, run(paper.replace(seed=seed), plant=plant))
-                                                      for seed in seeds])
-        log(f'{speed:g} km/h active: sigma reduction = '
-            f'{report[f"{speed:g}"]["contact_force_std_reduction_percent"]:.2f} %')
+        report[f'paper_gain_{speed:g}'] = _aggregate([compare_runs(*pair(paper.replace(seed=seed))) for seed in seeds])
     report['threshold_280'] = _aggregate(threshold_entries)
-
     report['perturbation_280'] = {}
     for case in ('dsa380_case1', 'dsa380_case2'):
         base = nominal.replace(pantograph=case, model_pantograph=nominal.pantograph)
-        plant = build_plant(base)
-        passive = run(base.replace(control=False), plant=plant)
-        entries = [compare(passive, run(base.replace(seed=seed), plant=plant)) for seed in seeds]
-        report['perturbation_280'][case] = _aggregate(entries)
-        log(f'{case}: sigma reduction = {report["perturbation_280"][case]["contact_force_std_reduction_percent"]:.2f} %')
-
+        report['perturbation_280'][case] = _aggregate([compare_runs(*pair(base.replace(seed=seed))) for seed in seeds])
     report['unevenness_280'] = []
     for amplitude, wavelength in UNEVENNESS_SETTINGS:
         base = nominal.replace(unevenness=(amplitude, wavelength))
-        plant = build_plant(base)
-        passive = run(base.replace(control=False), plant=plant)
-        entries = [compare(passive, run(base.replace(seed=seed), plant=plant)) for seed in seeds]
-        entry = _aggregate(entries)
+        entry = _aggregate([compare_runs(*pair(base.replace(seed=seed))) for seed in seeds])
         entry.update({'amplitude_m': amplitude, 'wavelength_m': wavelength})
         report['unevenness_280'].append(entry)
-        log(f'unevenness A={amplitude * 1e3:g} mm, lambda={wavelength:g} m: '
-            f'sigma reduction = {entry["contact_force_std_reduction_percent"]:.2f} %')
-    report['wall_s'] = time.perf_counter() - started
+    report['campaign'] = {'name': campaign.name, 'out_dir': str(outcome.out_dir), **outcome.summary}
     if options.figures:
-        report['figures'] = write_figures(options.out_dir, figures)
+        # The figures need time series, which the stored cases do not keep: the seed-0 cases are run
+        # again here (bit-identical to the stored ones, tests/test_campaign.py).
+        if options.progress:
+            print(f'[{time.perf_counter() - started:6.1f} s] figures: the seed-0 runs again, in this process',
+                  file=sys.stderr, flush=True)
+        report['figures'] = write_figures(options.out_dir, figure_runs(nominal))
+    report['wall_s'] = time.perf_counter() - started
     return report
+
+
+def figure_runs(nominal):
+    """The Results of Figs. 8, 9, 11 and 13: seed 0, passive and controlled per speed, thresholded at 280 km/h."""
+    figures = {}
+    for speed in SPEEDS:
+        base = nominal.replace(speed_kmh=speed, seed=0)
+        plant = build_plant(base)
+        figures[speed] = (run(passive_twin(base), plant=plant), run(base, plant=plant))
+        if speed == 280.0:
+            figures['threshold'] = (*figures[speed], run(base.replace(threshold=True), plant=plant))
+    return figures
 
 
 def write_figures(out_dir, figures):
