@@ -131,3 +131,24 @@ def test_the_paper_campaign_is_the_experiment_s_cases():
     assert Scenario(spans=12, control=True, speed_kmh=360.0, seed=2) in campaign.scenarios
     short = paper_campaign(ExperimentOptions(spans=4, seeds=2))
     assert len(short.scenarios) == 24 and {s.spans for s in short.scenarios} == {4}
+
+
+def test_a_failing_case_is_recorded_and_the_others_run(tool, tmp_path):
+    """The embedded cluster (--workers 1): a case whose gain file is not a gain fails on its worker, in one
+    line in its row; the other case is stored; exit 1."""
+    gain = tmp_path / 'not_a_gain.yaml'
+    gain.write_text('K: [1.0, 2.0]\n')
+    spec = tmp_path / 'mixed.yaml'
+    spec.write_text(yaml.safe_dump({'name': 'mixed', 'base': {**SPEC['base'], 'distance_m': 30.0},
+                                    'cases': [{'control': False}, {'gain_file': str(gain)}]}))
+    completed = tool('panto', 'campaign', spec, '--workers', '1', '--out', tmp_path / 'out', '--json')
+    assert completed.returncode == 1, completed.stderr[-2000:]
+    summary = json.loads(completed.stdout)
+    assert {key: summary[key] for key in ('cases', 'ran', 'cached', 'failed')} == {
+        'cases': 2, 'ran': 1, 'cached': 0, 'failed': 1}
+    rows = pyarrow.parquet.read_table(tmp_path / 'out' / 'results.parquet').to_pylist()
+    assert rows[0]['error'] is None and rows[0]['std_N'] > 0.0
+    assert rows[1]['error'] and '\n' not in rows[1]['error'] and rows[1]['std_N'] is None
+    # the passive case is the failing case's passive twin: run once; the failure is not stored (a rerun retries it)
+    assert rows[1]['passive_case_digest'] == rows[0]['case_digest']
+    assert [p.stem for p in (tmp_path / 'out' / 'cases').iterdir()] == [rows[0]['case_digest']]

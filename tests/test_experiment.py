@@ -1,11 +1,13 @@
 """``panto experiment paper`` end to end on a short line (the full run is the README's, ~2 min).
 
-Its numbers are those of the recordings: each controlled case, re-run as a Scenario, written to
+Its cases are those of config/campaigns/paper.yaml, run and stored by the campaign engine; its
+numbers are those of the recordings: each controlled case, re-run as a Scenario, written to
 MCAP and read back by ``panto report``'s reader, gives the same figures (one metrics module).
 """
 import json
 
 import numpy as np
+import pyarrow.parquet
 import pytest
 
 from panto_sim.metrics import compare_runs
@@ -21,9 +23,13 @@ SPANS, SEEDS = 4, 2
 @pytest.mark.slow
 def test_experiment_paper_agrees_with_the_report_of_its_runs(tool, tmp_path):
     completed = tool('panto', 'experiment', 'paper', '--spans', str(SPANS), '--seeds', str(SEEDS), '--json',
-                     '--out-dir', tmp_path)
+                     '--out-dir', tmp_path, '--campaign-out', tmp_path / 'campaign', '--workers', '2')
     assert completed.returncode == 0, completed.stderr[-2000:]
     report = json.loads(completed.stdout)
+    # 12 case variants of paper.yaml x 2 seeds, every one run (nothing stored before) and stored once
+    assert {key: report['campaign'][key] for key in ('cases', 'ran', 'cached', 'failed')} == {
+        'cases': 12 * SEEDS, 'ran': 12 * SEEDS, 'cached': 0, 'failed': 0}
+    assert pyarrow.parquet.read_metadata(tmp_path / 'campaign' / 'results.parquet').num_rows == 12 * SEEDS
     assert report['estimator_rmse_order'] == ['x1_m', 'x2_m', 'x3_m', 'x1_dot_m_per_s', 'x2_dot_m_per_s', 'x3_dot_m_per_s']
     for speed in ('280', '320', '360'):
         assert set(KEYS) <= set(report[speed])

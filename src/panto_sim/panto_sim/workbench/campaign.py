@@ -51,6 +51,8 @@ DEFAULT_ROOT = pathlib.Path('runs') / 'campaigns'
 # A worker lost mid-task is rescheduled by the scheduler itself; ``retries`` covers a task that
 # raised because its worker process went away under it (e.g. a broken pipe while it was killed).
 TASK_RETRIES = 3
+# Cases in flight at once (submitted, not finished): enough to keep every worker busy.
+IN_FLIGHT_MIN, IN_FLIGHT_PER_WORKER = 64, 4
 # Packages whose version can change a run's numbers (the numerics under the plant and the design).
 NUMERIC_PACKAGES = ('numpy', 'scipy', 'cvxpy', 'clarabel')
 # Statistics that measure the machine, not the case: excluded from the bit-for-bit comparisons.
@@ -306,10 +308,12 @@ class _Progress:
         self.name, self.total, self.enabled = name, total, enabled
         self.started = time.perf_counter()
         self.done = self.cached = self.failed = self.ran = 0
+        self.shown = 0.0
 
     def show(self, final=False):
-        if not self.enabled:
+        if not self.enabled or (not final and time.perf_counter() - self.shown < 0.25):
             return
+        self.shown = time.perf_counter()
         elapsed = time.perf_counter() - self.started
         remaining = self.total - self.done
         eta = f'{elapsed / self.ran * remaining:.0f} s' if self.ran and remaining else ('0 s' if not remaining else '?')
@@ -321,13 +325,15 @@ def _client(scheduler, workers):
     """A Dask client: of the cluster at ``scheduler``, or of an embedded LocalCluster (and the cluster)."""
     import logging
     from distributed import Client, LocalCluster   # lazy: ~1 s of import a non-campaign command must not pay
+    # CRITICAL: the embedded cluster's shutdown logs connection tracebacks of workers still heartbeating;
+    # a case's own failure reaches the client as its future's exception, not through the logs.
     if scheduler:
         try:
             return Client(scheduler, timeout='20s'), None
         except (OSError, TimeoutError) as error:
             raise PantoInputError(f'--scheduler {scheduler}: cannot connect ({one_line(error)})') from None
     cluster = LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1, processes=True,
-                           dashboard_address=':0', silence_logs=logging.ERROR)
+                           dashboard_address=':0', silence_logs=logging.CRITICAL)
     return Client(cluster), cluster
 
 
@@ -370,25 +376,40 @@ def run_campaign(campaign, out_dir=None, *, scheduler=None, workers=None, overwr
     pending = {i: need - set(records) for i, need in needs.items()}
     line.cached = line.done = sum(1 for rest in pending.values() if not rest)
 
+    waiting = {}                               # digest -> the cases that wait for it
+    for i, rest in pending.items():
+        for digest in rest:
+            waiting.setdefault(digest, []).append(i)
+
     def settle(digest):
-        for i, rest in pending.items():
-            if digest in rest:
-                rest.discard(digest)
-                if not rest:
-                    line.done += 1
-                    if any(d in errors for d in needs[i]):
-                        line.failed += 1
-                    else:
-                        line.ran += 1
+        for i in waiting.pop(digest, ()):
+            rest = pending[i]
+            rest.discard(digest)
+            if not rest:
+                line.done += 1
+                if any(d in errors for d in needs[i]):
+                    line.failed += 1
+                else:
+                    line.ran += 1
     line.show()
     if missing:
         client, cluster = _client(scheduler, workers)
         try:
             from distributed import as_completed   # lazy, as in _client
-            futures = {client.submit(compute_case, runs[digest], code, key=f'panto-case-{digest}', pure=False,
-                                     retries=TASK_RETRIES): digest for digest in missing}
-            for future in as_completed(futures):
-                digest = futures[future]
+            # A bounded window of submitted cases, topped up as they finish: the client and the scheduler hold
+            # O(window) tasks, not O(cases), so a million-case campaign costs no more memory than a small one.
+            window = max(IN_FLIGHT_MIN, IN_FLIGHT_PER_WORKER * max(1, len(client.scheduler_info()['workers'])))
+            queue = iter(missing)
+            futures = {}
+
+            def submit(digest):
+                future = client.submit(compute_case, runs[digest], code, key=f'panto-case-{digest}', pure=False,
+                                       retries=TASK_RETRIES)
+                futures[future] = digest
+                return future
+            flowing = as_completed([submit(digest) for digest in itertools.islice(queue, window)])
+            for future in flowing:
+                digest = futures.pop(future)
                 try:
                     record = future.result()
                 except Exception as error:     # a case's own failure: recorded, the others go on
@@ -398,6 +419,9 @@ def run_campaign(campaign, out_dir=None, *, scheduler=None, workers=None, overwr
                     records[digest] = record
                 finally:
                     future.release()
+                following = next(queue, None)
+                if following is not None:
+                    flowing.add(submit(following))
                 settle(digest)
                 line.show()
         finally:

@@ -4,7 +4,7 @@
     panto validate en50318 [--json]
     panto design stiffness --line beijing_tianjin [--mean-only]
     panto design controller --line beijing_tianjin --speed 280 --u-max 100 --dx-max 0.01 --rho 300 [--sweep]
-    panto experiment paper [--json]
+    panto experiment paper [--spans 12] [--seeds 3] [--workers N] [--scheduler ADDRESS] [--campaign-out DIR] [--json]
     panto campaign SPEC.yaml [--scheduler tcp://HOST:PORT] [--workers N] [--out DIR] [--overwrite] [--json]
     panto report RUN.mcap [OTHER.mcap ...] [--json]
 
@@ -205,7 +205,8 @@ def _scheduler_address(text):
 def cmd_experiment(args):
     out_dir = pathlib.Path(args.out_dir)
     options = ExperimentOptions(spans=args.spans, seeds=args.seeds, out_dir=out_dir, progress=not args.json,
-                                workers=args.workers, scheduler=args.scheduler)
+                                workers=args.workers, scheduler=args.scheduler,
+                                campaign_dir=pathlib.Path(args.campaign_out) if args.campaign_out else None)
     try:
         report = run_paper_experiments(options)
     except CampaignError as error:
@@ -350,6 +351,8 @@ def make_parser():
                                    help='worker processes of the embedded Dask cluster (default: the cores)')
     experiment_parser.add_argument('--scheduler', type=_scheduler_address, default=None,
                                    help='run the campaign on the Dask cluster at this address instead')
+    experiment_parser.add_argument('--campaign-out', default=None,
+                                   help='where the cases are stored (default runs/campaigns/paper[_spansN_seedsM]/)')
     experiment_parser.add_argument('--json', action='store_true')
     experiment_parser.set_defaults(handler=cmd_experiment)
 
