@@ -391,9 +391,9 @@ def run_campaign(campaign, out_dir=None, *, scheduler=None, workers=None, overwr
                     line.failed += 1
                 else:
                     line.ran += 1
+    client, cluster = _client(scheduler, workers) if missing else (None, None)   # a refused address: before the line
     line.show()
     if missing:
-        client, cluster = _client(scheduler, workers)
         try:
             from distributed import as_completed   # lazy, as in _client
             # A bounded window of submitted cases, topped up as they finish: the client and the scheduler hold
