@@ -493,8 +493,24 @@ def _mean_spread(values):
     return float(values.mean()), float(values.std(ddof=1)) if values.size > 1 else 0.0
 
 
-def _label(row, keys):
-    return ', '.join(f'{key}={row[key]}' for key in keys) or 'all cases'
+def _short(value):
+    if isinstance(value, (list, tuple)) and len(value) > 3:
+        return 'given'                          # e.g. an explicit gain_K: its six numbers do not fit a legend
+    if isinstance(value, float):
+        return f'{value:g}'
+    if isinstance(value, (list, tuple)):
+        return '(' + ', '.join(_short(v) for v in value) + ')'
+    return str(value)
+
+
+def _variant_labels(rows, keys):
+    """A legend label per row: only the keys on which it differs from the most common value."""
+    common = {}
+    for key in keys:
+        values = [canonical_json(r[key]) for r in rows]
+        common[key] = max(set(values), key=values.count)
+    return [', '.join(f'{key}={_short(r[key])}' for key in keys if canonical_json(r[key]) != common[key]) or 'base'
+            for r in rows]
 
 
 def write_report(out_dir, campaign, rows):
@@ -510,10 +526,10 @@ def write_report(out_dir, campaign, rows):
     figures = []
     if ok:
         plt = pyplot()
-        figure, axis = plt.subplots(figsize=(7, 4.5))
+        figure, axis = plt.subplots(figsize=(11, 4.5))
         variants = {}
-        for r in ok:
-            variants.setdefault(_label(r, variant_keys), []).append(r)
+        for r, label in zip(ok, _variant_labels(ok, variant_keys)):
+            variants.setdefault(label, []).append(r)
         for label, members in variants.items():
             speeds = sorted({r['speed_kmh'] for r in members})
             stats = [_mean_spread([r['contact_force_std_reduction_percent'] for r in members if r['speed_kmh'] == s])
@@ -523,9 +539,9 @@ def write_report(out_dir, campaign, rows):
         axis.set_xlabel('speed [km/h]')
         axis.set_ylabel('σ(F) reduction [%] (mean ± spread over seeds)')
         axis.grid(True, linewidth=0.3)
-        if len(variants) <= 12:
-            axis.legend(fontsize=7)
-        figure.tight_layout()
+        if len(variants) <= 20:
+            axis.legend(fontsize=7, loc='center left', bbox_to_anchor=(1.02, 0.5))
+        figure.subplots_adjust(left=0.08, right=0.6, bottom=0.12)
         figures.append(save_figure(figure, out_dir / 'reduction_vs_speed.png'))
         lines += ['![σ(F) reduction against speed](reduction_vs_speed.png)', '']
         if any(key.startswith('controller_settings.') for key in campaign.varied):
