@@ -51,6 +51,8 @@ DEFAULT_ROOT = pathlib.Path('runs') / 'campaigns'
 # A worker lost mid-task is rescheduled by the scheduler itself; ``retries`` covers a task that
 # raised because its worker process went away under it (e.g. a broken pipe while it was killed).
 TASK_RETRIES = 3
+# Cases listed in report.md (a million-line Markdown table helps nobody; the Parquet file has them all).
+REPORT_ROWS = 1000
 # Cases in flight at once (submitted, not finished): enough to keep every worker busy.
 IN_FLIGHT_MIN, IN_FLIGHT_PER_WORKER = 64, 4
 # Packages whose version can change a run's numbers (the numerics under the plant and the design).
@@ -562,10 +564,13 @@ def write_report(out_dir, campaign, rows):
 
     def number(value, digits=2):
         return f'{value:.{digits}f}' if isinstance(value, (int, float)) and value is not None else '—'
-    table = [[str(r[k]) for k in campaign.varied] + [number(r.get('std_N')),
+    shown = flats[:REPORT_ROWS]
+    if len(flats) > len(shown):
+        lines += [f'The first {len(shown)} of {len(flats)} cases; every case is a row of results.parquet.', '']
+    table = [[_short(r[k]) for k in campaign.varied] + [number(r.get('std_N')),
                                                       number(r.get('contact_force_std_reduction_percent')),
                                                       number(r.get('control_force_rms_N')),
-                                                      r['error'] or 'ok', r['case_digest'][:12]] for r in flats]
+                                                      r['error'] or 'ok', r['case_digest'][:12]] for r in shown]
     lines += markdown_table(table, [*campaign.varied, 'σ(F) [N]', 'σ(F) reduction [%]', 'RMS u [N]', 'status',
                                     'case_digest'])
     _write_atomic(out_dir / 'report.md', '\n'.join(lines) + '\n')
