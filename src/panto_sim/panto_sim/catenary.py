@@ -117,8 +117,13 @@ class StaticState:
 class Catenary:
     """Assembled catenary: reduced dynamic matrices M, K and the static state. Immutable."""
 
-    def __init__(self, line, spans, element_length):
+    def __init__(self, line, spans, element_length, open_ends=(False, False)):
+        """``open_ends`` (left, right): True makes that end the boundary of a window cut out of a longer line
+        (plant.py, mesh 'window') instead of an anchor: both wires stay free there, the end support
+        keeps its steady arm and messenger support, and ``boundary_damping`` holds the dashpots that
+        absorb the waves leaving the window."""
         self.line = line
+        self.open_ends = open_ends = (bool(open_ends[0]), bool(open_ends[1]))
         self.mesh = mesh = build_mesh(line, spans, element_length)
         n_nodes = mesh.node_count
         self.full_dof_count = DOFS_PER_NODE * n_nodes
@@ -140,7 +145,8 @@ class Catenary:
         values = np.concatenate([np.full(2 * len(self.dropper_cw_full), kd), np.full(2 * len(self.dropper_cw_full), -kd)])
         stiffness = stiffness + sp.csr_matrix((values, (rows, cols)), shape=stiffness.shape)
 
-        interior = mesh.support_nodes[1:-1]
+        # Supports with a steady arm: every mast but the anchors; an open end is a mast inside the line.
+        interior = mesh.support_nodes[slice(0 if open_ends[0] else 1, None if open_ends[1] else -1)]
         point_stiffness = np.zeros(self.full_dof_count)
         point_mass = np.zeros(self.full_dof_count)
         point_stiffness[cw_w[interior]] += line.steady_arm_stiffness_N_per_m
@@ -151,8 +157,8 @@ class Catenary:
         stiffness = stiffness + sp.diags(point_stiffness)
         mass = mass + sp.diags(point_mass)
 
-        # The anchors at both ends pin both wires vertically.
-        anchors = mesh.support_nodes[[0, -1]]
+        # The anchors at both ends pin both wires vertically (an open end is not an anchor).
+        anchors = mesh.support_nodes[[end for end, is_open in zip((0, -1), open_ends) if not is_open]]
         constrained = np.concatenate([cw_w[anchors], mw_w[anchors]])
         free = np.setdiff1d(np.arange(self.full_dof_count), constrained)
         self.free_dofs = free
@@ -165,6 +171,19 @@ class Catenary:
         self.dropper_cw = self.reduced_index[self.dropper_cw_full]
         self.dropper_mw = self.reduced_index[self.dropper_mw_full]
         self.support_cw = self.reduced_index[cw_w[mesh.support_nodes]]   # -1 at the pinned anchors
+        # Dashpot sqrt(T rho) on each wire's w at an open end: the force a semi-infinite taut string
+        # exerts on its end, T w' = -sqrt(T rho) w_t for a wave leaving along it (d'Alembert), so the
+        # wave leaves the window without reflection (a viscous absorbing boundary, Lysmer & Kuhlemeyer
+        # 1969; bending and the dropper coupling make it approximate). None without open ends.
+        self.boundary_damping = None
+        if any(open_ends):
+            dashpots = np.zeros(self.full_dof_count)
+            for end, is_open in zip((0, -1), open_ends):
+                if is_open:
+                    node = mesh.support_nodes[end]
+                    for dofs, wire in ((cw_w, line.contact_wire), (mw_w, line.messenger_wire)):
+                        dashpots[dofs[node]] += math.sqrt(wire.tension_N * wire.mass_per_m_kg)
+            self.boundary_damping = sp.diags(dashpots[free]).tocsr()
         self.static = _static_equilibrium(line, mesh, cw_k, mw_k)
 
     @property

@@ -36,11 +36,15 @@ class NewmarkCoefficients(typing.NamedTuple):
 class CatenaryNewmark:
     """The linear part of a catenary step with Rayleigh damping C = alpha M + beta K, on the stacked state [u, v, a]."""
 
-    def __init__(self, K, M, rayleigh_alpha, rayleigh_beta, coefficients):
+    def __init__(self, K, M, rayleigh_alpha, rayleigh_beta, coefficients, boundary_damping=None):
+        """``boundary_damping``: dashpots added to the Rayleigh damping (catenary.Catenary.boundary_damping), or None."""
         c = coefficients
         self.size = n = K.shape[0]
         # Effective stiffness K + a0 M + a1 C, factorised once (banded Cholesky, O(n) per solve).
-        self.factor = BandedCholesky(K * (1.0 + c.a1 * rayleigh_beta) + M * (c.a0 + c.a1 * rayleigh_alpha))
+        effective = K * (1.0 + c.a1 * rayleigh_beta) + M * (c.a0 + c.a1 * rayleigh_alpha)
+        if boundary_damping is not None:
+            effective = effective + boundary_damping * c.a1
+        self.factor = BandedCholesky(effective)
         # The Newmark right-hand side M (a0 u + a2 v + a3 a) + C (a1 u + a4 v + a5 a) as one sparse
         # operator on the stacked state [u, v, a]: one matrix-vector product per step. CSR is the
         # fastest layout measured for it (CSC, BSR 2x2/4x4 and DIA were slower). The same product
@@ -49,6 +53,8 @@ class CatenaryNewmark:
         # further than any round-off change does (1e-10 instead of 1e-11 relative over 7000 steps
         # at dt = 0.5 ms), so this exact operator is kept.
         C = M * rayleigh_alpha + K * rayleigh_beta
+        if boundary_damping is not None:
+            C = C + boundary_damping
         self.rhs_operator = scipy.sparse.hstack([M * c.a0 + C * c.a1, M * c.a2 + C * c.a4,
                                                  M * c.a3 + C * c.a5]).tocsr()
         self.rhs_operator.sort_indices()

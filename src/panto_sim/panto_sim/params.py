@@ -144,6 +144,9 @@ def load_line(name_or_path):
     return line_from_dict(load_yaml_mapping(path), where=str(path))
 
 
+MESH_KINDS = ('full', 'window')
+
+
 @dataclasses.dataclass(frozen=True)
 class PlantScenario:
     """How the plant is built and run: spans, speed, discretisation, contact-wire unevenness."""
@@ -156,8 +159,19 @@ class PlantScenario:
     unevenness_wavelength_m: float = 0.0    # lambda of Eq. (26); 0 = no unevenness
     newmark_beta: float = 0.25              # average acceleration: unconditionally stable, no numerical damping
     newmark_gamma: float = 0.5
+    # 'full': the whole line is meshed. 'window': only window_spans spans around the pantograph, the
+    # window sliding by whole spans with absorbing ends (plant.py), so a step costs the same on any
+    # line length; a window of at least ``spans`` spans is the full mesh.
+    mesh: str = 'full'
+    window_spans: int = 10
 
     def __post_init__(self):
+        if self.mesh not in MESH_KINDS:
+            raise PantoInputError(f'mesh={self.mesh!r} must be one of {", ".join(MESH_KINDS)}')
+        if isinstance(self.window_spans, bool) or not float(self.window_spans).is_integer():
+            raise PantoInputError(f'window_spans={self.window_spans!r} must be a whole number of spans in [3, 400]')
+        object.__setattr__(self, 'window_spans', int(self.window_spans))
+        require_range('window_spans', self.window_spans, 3, 400)
         require_range('speed', self.speed_kmh, 1.0, 500.0, unit='km/h')
         if isinstance(self.spans, bool) or not float(self.spans).is_integer():
             raise PantoInputError(f'spans={self.spans!r} must be a whole number of spans in [3, 400]')

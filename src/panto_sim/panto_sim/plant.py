@@ -26,7 +26,7 @@ import numpy as np
 from scipy.linalg.blas import daxpy as _daxpy
 
 from panto_msgs_py.errors import PantoInputError
-from panto_sim.catenary import Catenary, hermite_shape, hermite_shape_slope
+from panto_sim.catenary import DOFS_PER_NODE, Catenary, hermite_shape, hermite_shape_slope
 from panto_sim.contact import ActiveSetNotSettled, ContactSolver
 from panto_sim.newmark import CatenaryNewmark, NewmarkCoefficients, PantographNewmark
 
@@ -41,7 +41,8 @@ class PlantState(typing.NamedTuple):
     q: np.ndarray        # pantograph mass displacements from their initial static positions, m
     qd: np.ndarray
     qdd: np.ndarray
-    slack: frozenset     # indices of slack droppers (warm start of the active set)
+    slack: frozenset     # indices of slack droppers (warm start of the active set), counted in the mesh
+    first_span: int = 0  # first span of the line in the mesh: 0 for the full mesh, the window's start otherwise
 
     @property
     def u(self):
@@ -75,6 +76,29 @@ class StepOutputs(typing.NamedTuple):
     active_set_iterations: int
 
 
+class MeshSection:
+    """The meshed spans of the line (all of them, or a window) with their step solvers and gathers.
+
+    ``open_ends`` (left, right): which ends are window boundaries (absorbing) rather than anchors.
+    A window of the same ends is the same mesh wherever it lies (the spans repeat), so one section
+    serves every position of the window.
+    """
+
+    def __init__(self, plant, open_ends):
+        line, scenario = plant.line, plant.scenario
+        self.open_ends = open_ends
+        self.catenary = catenary = Catenary(line, plant.mesh_spans, scenario.element_length_m, open_ends)
+        alpha, beta_r = line.rayleigh_coefficients()
+        self.catenary_newmark = CatenaryNewmark(catenary.K, catenary.M, alpha, beta_r, plant.newmark,
+                                                catenary.boundary_damping)
+        self.dropper_tension0 = catenary.static.dropper_tension_N
+        self.contact = ContactSolver(catenary, self.catenary_newmark.factor, plant.kc, plant.kd)
+        self.dropper_dofs = np.concatenate([catenary.dropper_mw, catenary.dropper_cw])   # one gather for both ends
+        self.support_gather = np.maximum(catenary.support_cw, 0)
+        self.support_pinned = np.flatnonzero(catenary.support_cw < 0)
+        self.nodes_per_span = catenary.mesh.element_count // plant.mesh_spans
+
+
 class Plant:
     """Pantograph on a finite-element catenary, stepping at ``scenario.dt_s``."""
 
@@ -82,11 +106,10 @@ class Plant:
         self.line = line
         self.pantograph = pantograph
         self.scenario = scenario
-        self.catenary = catenary = Catenary(line, scenario.spans, scenario.element_length_m)
         self.dt = dt = scenario.dt_s
         self.newmark = coefficients = NewmarkCoefficients.of(dt, scenario.newmark_beta, scenario.newmark_gamma)
 
-        self.line_length_m = catenary.mesh.node_x[-1]
+        self.line_length_m = line.span_m * scenario.spans        # = the last node of the full mesh, exactly
         span = line.span_m
         self.start_position_m = 0.5 * span if start_position_m is None else float(start_position_m)
         self.end_position_m = self.line_length_m - 0.5 * span
@@ -95,22 +118,72 @@ class Plant:
         self.speed = scenario.speed_m_per_s
         self.total_steps = int(np.floor((self.end_position_m - self.start_position_m) / (self.speed * dt) + 1e-9))
 
-        alpha, beta_r = line.rayleigh_coefficients()
-        self.catenary_newmark = CatenaryNewmark(catenary.K, catenary.M, alpha, beta_r, coefficients)
         self.uplift_force_N = pantograph.uplift_force(scenario.speed_kmh)
         self.pantograph_newmark = PantographNewmark(pantograph, self.uplift_force_N, coefficients)
         self.n_masses = pantograph.mass_count
-
         self.kc = line.contact_stiffness_N_per_m
         self.kd = line.dropper_stiffness_N_per_m
-        self.dropper_tension0 = catenary.static.dropper_tension_N
-        self.contact = ContactSolver(catenary, self.catenary_newmark.factor, self.kc, self.kd)
-        self._dropper_dofs = np.concatenate([catenary.dropper_mw, catenary.dropper_cw])   # one gather for both ends
-        self.support_positions_m = catenary.mesh.node_x[catenary.mesh.support_nodes]
-        self._support_gather = np.maximum(catenary.support_cw, 0)
-        self._support_pinned = np.flatnonzero(catenary.support_cw < 0)
+
+        # The meshed part of the line: all of it, or a window of spans that slides with the pantograph.
+        self.mesh_spans = mesh_spans = min(scenario.window_spans, scenario.spans) if scenario.mesh == 'window' \
+            else scenario.spans
+        self._sections = {}
+        self._shifts = {}
+        first = self._section(self.first_span_at(self.start_position_m))
+        self.catenary, self.catenary_newmark, self.contact = first.catenary, first.catenary_newmark, first.contact
+        self.dropper_tension0 = first.dropper_tension0
+        self.support_positions_m = line.span_m * np.arange(scenario.spans + 1) if mesh_spans < scenario.spans \
+            else self.catenary.mesh.node_x[self.catenary.mesh.support_nodes]
         self._initial_u, self._initial_head_height = self._static_contact()
         self._initial_penetration = self.uplift_force_N / self.kc
+
+    # -- the meshed section -------------------------------------------------------------------
+    def first_span_at(self, x):
+        """First span of the mesh while the contact point is at x: 0 for the full mesh; for a window the
+        pantograph rides in its ((window_spans - 1) // 2)-th span, so the longer part of the window is ahead,
+        where the precursor waves run (faster than the train)."""
+        if self.mesh_spans == self.scenario.spans:
+            return 0
+        span_index = int(x // self.line.span_m)
+        return min(max(span_index - (self.mesh_spans - 1) // 2, 0), self.scenario.spans - self.mesh_spans)
+
+    def _section(self, first_span):
+        """The mesh with its solvers for a window starting at ``first_span`` (built once per kind of ends)."""
+        open_ends = (first_span > 0, first_span + self.mesh_spans < self.scenario.spans)
+        section = self._sections.get(open_ends)
+        if section is None:
+            section = self._sections[open_ends] = MeshSection(self, open_ends)
+        return section
+
+    def _shift(self, y, slack, old_first, new_first):
+        """State and slack set of the window at ``old_first`` carried to the window at ``new_first``.
+
+        The spans both windows share keep their state; a span entering the window starts at the static
+        state (ahead of the pantograph, where the waves reaching it were absorbed at the window's end);
+        a span leaving it behind is dropped with the waves still in it.
+        """
+        old, new = self._section(old_first), self._section(new_first)
+        key = (old.open_ends, new.open_ends, new_first - old_first)
+        gather = self._shifts.get(key)
+        if gather is None:
+            nodes_shift = (new_first - old_first) * old.nodes_per_span
+            full = old.catenary.free_dofs
+            moved = full - DOFS_PER_NODE * nodes_shift
+            keep = (moved >= 0) & (moved < new.catenary.full_dof_count)
+            target = np.full(len(full), -1)
+            target[keep] = new.catenary.reduced_index[moved[keep]]
+            keep = target >= 0
+            n_old, n_new = old.catenary.dof_count, new.catenary.dof_count
+            source = np.flatnonzero(keep)
+            gather = (np.concatenate([source + b * n_old for b in range(3)]),
+                      np.concatenate([target[keep] + b * n_new for b in range(3)]))
+            self._shifts[key] = gather
+        source, target = gather
+        y_new = np.zeros(3 * new.catenary.dof_count)
+        y_new[target] = y[source]
+        dropper_shift = (new_first - old_first) * len(self.line.dropper_positions_m)
+        droppers = len(new.dropper_tension0)
+        return y_new, frozenset(j - dropper_shift for j in slack if 0 <= j - dropper_shift < droppers)
 
     # -- geometry ---------------------------------------------------------------------------
     def contact_position(self, step):
@@ -130,16 +203,22 @@ class Plant:
         wavelength = self.scenario.unevenness_wavelength_m
         return 0.5 * amplitude * 2.0 * np.pi / wavelength * np.sin(2.0 * np.pi * x / wavelength)
 
-    def _wire_slope(self, x, u):
-        element, xi, length = self.catenary.contact_element(x)
-        contact = self.contact.element(element)
+    def _wire_slope(self, x, state):
+        section = self._section(state.first_span)
+        element, xi, length = section.catenary.contact_element(x - state.first_span * self.line.span_m)
+        contact = section.contact.element(element)
         slope = hermite_shape_slope(xi, length) * contact.mask
-        return float(slope @ (contact.static_local + u[contact.safe_dofs] * contact.mask)) + self.unevenness_slope(x)
+        return (float(slope @ (contact.static_local + state.u[contact.safe_dofs] * contact.mask))
+                + self.unevenness_slope(x))
 
-    def _support_uplift(self, u):
-        uplift = u[self._support_gather]            # one gather; the pinned anchors are then set to 0
-        uplift[self._support_pinned] = 0.0
-        return uplift
+    def _support_uplift(self, section, u, first_span):
+        uplift = u[section.support_gather]          # one gather; the pinned anchors are then set to 0
+        uplift[section.support_pinned] = 0.0
+        if self.mesh_spans == self.scenario.spans:
+            return uplift
+        line_uplift = np.zeros(self.scenario.spans + 1)     # supports outside the window: at rest
+        line_uplift[first_span:first_span + len(uplift)] = uplift
+        return line_uplift
 
     # -- state --------------------------------------------------------------------------------
     def _static_contact(self):
@@ -148,14 +227,15 @@ class Plant:
         The collector sits uplift / k_c above the deflected wire: then the contact force equals the uplift.
         """
         x = self.contact_position(0)
-        element, xi, length = self.catenary.contact_element(x)
+        x_mesh = x - self.first_span_at(x) * self.line.span_m
+        element, xi, length = self.catenary.contact_element(x_mesh)
         contact = self.contact.element(element)
         shape = hermite_shape(xi, length) * contact.mask
         safe_dofs = contact.safe_dofs
         load = np.zeros(self.catenary.dof_count)
         np.add.at(load, safe_dofs, shape * self.uplift_force_N)
         u0, _ = self.catenary.static_deflection(load)
-        wire = self.catenary.static_height(x) + self.unevenness(x) + float(shape @ u0[safe_dofs])
+        wire = self.catenary.static_height(x_mesh) + self.unevenness(x) + float(shape @ u0[safe_dofs])
         return u0, wire + self.uplift_force_N / self.kc
 
     def initial_state(self):
@@ -166,16 +246,18 @@ class Plant:
         n = self.catenary.dof_count
         zeros = np.zeros(self.n_masses)
         return PlantState(step=0, y=np.concatenate([self._initial_u, np.zeros(2 * n)]), q=zeros.copy(),
-                          qd=zeros.copy(), qdd=zeros.copy(), slack=frozenset())
+                          qd=zeros.copy(), qdd=zeros.copy(), slack=frozenset(),
+                          first_span=self.first_span_at(self.contact_position(0)))
 
     def initial_outputs(self, state):
         x = self.contact_position(0)
         return StepOutputs(
             step=0, time_s=0.0, position_m=x, wire_height_m=self._initial_head_height - self._initial_penetration,
-            wire_slope=self._wire_slope(x, state.u),
+            wire_slope=self._wire_slope(x, state),
             contact_force_N=self.uplift_force_N, collector_acceleration_m_per_s2=0.0,
             pantograph_displacement_m=state.q.copy(), pantograph_velocity_m_per_s=state.qd.copy(),
-            pantograph_acceleration_m_per_s2=state.qdd.copy(), support_uplift_m=self._support_uplift(state.u),
+            pantograph_acceleration_m_per_s2=state.qdd.copy(),
+            support_uplift_m=self._support_uplift(self._section(state.first_span), state.u, state.first_span),
             applied_force_N=0.0, in_contact=True, slack_droppers=0, active_set_iterations=0)
 
     # -- the time step ------------------------------------------------------------------------
@@ -189,7 +271,10 @@ class Plant:
         force = float(actuator_force_N)
         if not math.isfinite(force):
             raise PantoInputError(f'actuator force {actuator_force_N!r} N is not finite')
-        catenary_newmark, pantograph_newmark = self.catenary_newmark, self.pantograph_newmark
+        first_span = state.first_span
+        section = self._section(first_span)
+        catenary_newmark, pantograph_newmark, contact_solver = section.catenary_newmark, self.pantograph_newmark, \
+            section.contact
         n = catenary_newmark.size
         y = np.ascontiguousarray(state.y, dtype=float)
         if y.shape != (3 * n,):
@@ -208,7 +293,7 @@ class Plant:
         head_free = sum(map(operator.mul, pantograph_newmark.free_head, pantograph_in))
 
         x = self.start_position_m + self.speed * self.dt * step          # contact_position(step)
-        element, xi, length, contact = self.contact.contact_element(x)
+        element, xi, length, contact = contact_solver.contact_element(x - first_span * self.line.span_m)
         # Hermite shape functions (catenary.hermite_shape) masked at pinned DOFs, as floats.
         xi2 = xi * xi
         xi3 = xi2 * xi
@@ -226,12 +311,13 @@ class Plant:
         wire_compliance = float(contact_column[contact.local_dofs] @ shape)
         contact_compliance = pantograph_newmark.head_compliance + wire_compliance
 
-        nd = len(self.dropper_tension0)
-        ends = u_new[self._dropper_dofs]                        # [u at MW ends, u at CW ends]
-        tension_free = self.dropper_tension0 + self.kd * (ends[:nd] - ends[nd:])
+        dropper_tension0 = section.dropper_tension0
+        nd = len(dropper_tension0)
+        ends = u_new[section.dropper_dofs]                      # [u at MW ends, u at CW ends]
+        tension_free = dropper_tension0 + self.kd * (ends[:nd] - ends[nd:])
         tension_per_force = contact.tension_per_unit @ shape
         try:
-            contact_force, slack, corrections, wire_shift, iterations = self.contact.solve(
+            contact_force, slack, corrections, wire_shift, iterations = contact_solver.solve(
                 penetration_free, contact_compliance, (n0, n1, n2, n3), contact, tension_free, tension_per_force,
                 state.slack)
         except ActiveSetNotSettled as error:
@@ -240,7 +326,7 @@ class Plant:
         if contact_force != 0.0:
             _daxpy(contact_column, u_new[contact.lo:contact.hi], a=contact_force)
         for j, correction in zip(slack, corrections):
-            record = self.contact.dropper(j)
+            record = contact_solver.dropper(j)
             _daxpy(record.values, u_new[record.lo:record.hi], a=correction)
         catenary_newmark.update_rates(y, y_new)
 
@@ -252,7 +338,8 @@ class Plant:
         if not (math.isfinite(contact_force) and all(map(math.isfinite, q_values))) or abs(q_values[0]) > 10.0:
             raise PlantDivergedError(f'the plant diverged at step {step} (t = {step * self.dt:.4f} s): '
                                      f'collector displacement {q_values[0]!r} m, contact force {contact_force!r} N')
-        new_state = PlantState(step=step, y=y_new, q=q_new, qd=qd_new, qdd=qdd_new, slack=frozenset(slack))
+        new_state = PlantState(step=step, y=y_new, q=q_new, qd=qd_new, qdd=qdd_new, slack=frozenset(slack),
+                               first_span=first_span)
         # Slope of the wire (catenary.hermite_shape_slope) at the contact point, in the new state.
         w0, w1, w2, w3 = u_new[contact.safe_dofs].tolist()
         slope = ((6 * xi2 - 6 * xi) / length * m0 * (s0 + w0 * m0) + (1 - 4 * xi + 3 * xi2) * m1 * (s1 + w1 * m1)
@@ -264,7 +351,11 @@ class Plant:
             wire_slope=slope,
             contact_force_N=contact_force, collector_acceleration_m_per_s2=float(qdd_new[0]),
             pantograph_displacement_m=q_new, pantograph_velocity_m_per_s=qd_new,
-            pantograph_acceleration_m_per_s2=qdd_new, support_uplift_m=self._support_uplift(u_new),
+            pantograph_acceleration_m_per_s2=qdd_new, support_uplift_m=self._support_uplift(section, u_new, first_span),
             applied_force_N=force, in_contact=contact_force > 0.0, slack_droppers=len(slack),
             active_set_iterations=iterations)
+        next_first_span = self.first_span_at(x)
+        if next_first_span != first_span:            # the window slides on by a span (mesh 'window')
+            y_shifted, slack_shifted = self._shift(y_new, new_state.slack, first_span, next_first_span)
+            new_state = new_state._replace(y=y_shifted, slack=slack_shifted, first_span=next_first_span)
         return new_state, outputs

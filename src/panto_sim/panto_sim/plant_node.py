@@ -50,7 +50,7 @@ from panto_msgs_py.pantograph import load_pantograph
 from panto_sim.actuator import ActuatorModel
 from panto_sim.lockstep import LockstepScheduler, LockstepSettings, last_step
 from panto_sim.metrics import central_section, en50318_statistics
-from panto_sim.params import PlantScenario, load_line
+from panto_sim.params import MESH_KINDS, PlantScenario, load_line
 from panto_sim.plant import Plant, PlantDivergedError
 
 GRAPH = ((topics.PANTOGRAPH_STATE, 'sub', 1), (topics.DISPLACEMENT, 'sub', 1), (topics.ESTIMATOR_STATE, 'sub', 1),
@@ -96,13 +96,18 @@ class PlantParameters(ScenarioParameters):
                                           's', 0.0, 60.0, read_only=True)
     analysis_spans: int = param_field(2, 'spans of the EN 50318 analysis section, centred on the line', '', 1, 400,
                                       read_only=True)
+    mesh: str = param_field(PlantScenario.mesh, 'full: mesh the whole line; window: window_spans spans travelling '
+                                                'with the pantograph', choices=MESH_KINDS, read_only=True)
+    window_spans: int = param_field(PlantScenario.window_spans, 'spans of the travelling window (mesh window)', '',
+                                    3, 400, read_only=True)
 
 
 def build_plant(p):
     """The plant core the scenario parameters describe."""
     scenario = PlantScenario(speed_kmh=p.speed, spans=p.spans, dt_s=p.dt, element_length_m=p.element_length,
                              unevenness_amplitude_m=p.unevenness_amplitude,
-                             unevenness_wavelength_m=p.unevenness_wavelength)
+                             unevenness_wavelength_m=p.unevenness_wavelength, mesh=p.mesh,
+                             window_spans=p.window_spans)
     return Plant(load_line(p.line), load_pantograph(p.pantograph), scenario)
 
 

@@ -96,6 +96,10 @@ def add_scenario_arguments(parser):
     parser.add_argument('--dt', type=_float, default=defaults.dt_s, help='plant time step, s')
     parser.add_argument('--element-length', type=_float, default=defaults.element_length_m,
                         help='largest finite-element length, m')
+    parser.add_argument('--mesh', default=defaults.mesh, metavar='full|window',
+                        help='mesh the whole line, or only --window-spans spans that travel with the pantograph')
+    parser.add_argument('--window-spans', type=_whole_number, default=defaults.window_spans,
+                        help='spans of the travelling window (--mesh window)')
     parser.add_argument('--presag-per-mille', type=_float, default=None,
                         help='override the line file contact-wire pre-sag (1/1000 of the span)')
     parser.add_argument('--analysis-spans', type=_whole_number, default=defaults.analysis_spans,
@@ -117,7 +121,8 @@ def add_scenario_arguments(parser):
 def scenario_from_arguments(args):
     """The :class:`Scenario` of ``panto simulate``'s flags (validated: one line on a bad value)."""
     return Scenario(line=args.line, pantograph=args.pantograph, speed_kmh=args.speed, spans=args.spans,
-                    dt_s=args.dt, element_length_m=args.element_length, unevenness=args.unevenness,
+                    dt_s=args.dt, element_length_m=args.element_length, mesh=args.mesh,
+                    window_spans=args.window_spans, unevenness=args.unevenness,
                     presag_per_mille=args.presag_per_mille, seed=args.seed, control=args.control,
                     threshold=args.threshold, control_period_steps=args.control_period_steps, actuator=args.actuator,
                     analysis_spans=args.analysis_spans, gain_file=args.gain,

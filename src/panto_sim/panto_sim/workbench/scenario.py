@@ -70,6 +70,8 @@ class Scenario:
     spans: int = DEFAULT_SPANS
     dt_s: float = DEFAULT_DT_S
     element_length_m: float = DEFAULT_ELEMENT_LENGTH_M
+    mesh: str = PlantScenario.mesh                    # full | window (window_spans spans travelling with the pantograph)
+    window_spans: int = PlantScenario.window_spans
     unevenness: typing.Optional[tuple] = None         # (amplitude A m, wavelength m) of Eq. (26)
     presag_per_mille: typing.Optional[float] = None   # overrides the line file's contact-wire pre-sag
     seed: int = 0                                     # sensor noise: first child of SeedSequence(seed)
@@ -100,8 +102,8 @@ class Scenario:
             unevenness = (require_range('unevenness amplitude', unevenness[0], 0.0, 0.5, unit='m'),
                           require_range('unevenness wavelength', unevenness[1], 0.0, 10000.0, unit='m'))
             object.__setattr__(self, 'unevenness', unevenness)
-        # the plant's own bounds (speed, spans, dt, element length, unevenness), checked once, there
-        self.plant_scenario()
+        # the plant's own bounds (speed, spans, dt, element length, unevenness, mesh), checked once, there
+        object.__setattr__(self, 'window_spans', self.plant_scenario().window_spans)
         object.__setattr__(self, 'speed_kmh', float(self.speed_kmh))
         object.__setattr__(self, 'spans', int(self.spans))
         if self.presag_per_mille is not None:
@@ -140,7 +142,7 @@ class Scenario:
         amplitude, wavelength = self.unevenness if self.unevenness else (0.0, 0.0)
         return PlantScenario(speed_kmh=self.speed_kmh, spans=self.spans, dt_s=self.dt_s,
                              element_length_m=self.element_length_m, unevenness_amplitude_m=amplitude,
-                             unevenness_wavelength_m=wavelength)
+                             unevenness_wavelength_m=wavelength, mesh=self.mesh, window_spans=self.window_spans)
 
     @property
     def control_dt_s(self):
@@ -188,6 +190,7 @@ class Scenario:
             line=p.get('line', DEFAULT_LINE), pantograph=p.get('pantograph', DEFAULT_PANTOGRAPH),
             speed_kmh=p.get('speed', DEFAULT_SPEED_KMH), spans=p.get('spans', DEFAULT_SPANS),
             dt_s=p.get('dt', DEFAULT_DT_S), element_length_m=p.get('element_length', DEFAULT_ELEMENT_LENGTH_M),
+            mesh=p.get('mesh', PlantScenario.mesh), window_spans=p.get('window_spans', PlantScenario.window_spans),
             unevenness=(amplitude, wavelength) if amplitude > 0.0 else None,
             seed=p.get('seed', 0), control=bool(p.get('control', True)), threshold=threshold,
             thresholds_N=(p.get('threshold_u_s', 0.0), p.get('threshold_u_h', 20.0), p.get('threshold_u_l', -20.0))
