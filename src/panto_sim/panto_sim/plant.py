@@ -127,9 +127,9 @@ class Plant:
         # The meshed part of the line: all of it, or a window of spans that slides with the pantograph.
         self.mesh_spans = mesh_spans = min(scenario.window_spans, scenario.spans) if scenario.mesh == 'window' \
             else scenario.spans
-        self._sections = {}
+        self.sections = {}          # MeshSection by open ends (left, right), built on first use
         self._shifts = {}
-        first = self._section(self.first_span_at(self.start_position_m))
+        first = self.section(self.first_span_at(self.start_position_m))
         self.catenary, self.catenary_newmark, self.contact = first.catenary, first.catenary_newmark, first.contact
         self.dropper_tension0 = first.dropper_tension0
         self.support_positions_m = line.span_m * np.arange(scenario.spans + 1) if mesh_spans < scenario.spans \
@@ -147,12 +147,12 @@ class Plant:
         span_index = int(x // self.line.span_m)
         return min(max(span_index - (self.mesh_spans - 1) // 2, 0), self.scenario.spans - self.mesh_spans)
 
-    def _section(self, first_span):
+    def section(self, first_span):
         """The mesh with its solvers for a window starting at ``first_span`` (built once per kind of ends)."""
         open_ends = (first_span > 0, first_span + self.mesh_spans < self.scenario.spans)
-        section = self._sections.get(open_ends)
+        section = self.sections.get(open_ends)
         if section is None:
-            section = self._sections[open_ends] = MeshSection(self, open_ends)
+            section = self.sections[open_ends] = MeshSection(self, open_ends)
         return section
 
     def _shift(self, y, slack, old_first, new_first):
@@ -162,7 +162,7 @@ class Plant:
         state (ahead of the pantograph, where the waves reaching it were absorbed at the window's end);
         a span leaving it behind is dropped with the waves still in it.
         """
-        old, new = self._section(old_first), self._section(new_first)
+        old, new = self.section(old_first), self.section(new_first)
         key = (old.open_ends, new.open_ends, new_first - old_first)
         gather = self._shifts.get(key)
         if gather is None:
@@ -204,7 +204,7 @@ class Plant:
         return 0.5 * amplitude * 2.0 * np.pi / wavelength * np.sin(2.0 * np.pi * x / wavelength)
 
     def _wire_slope(self, x, state):
-        section = self._section(state.first_span)
+        section = self.section(state.first_span)
         element, xi, length = section.catenary.contact_element(x - state.first_span * self.line.span_m)
         contact = section.contact.element(element)
         slope = hermite_shape_slope(xi, length) * contact.mask
@@ -257,7 +257,7 @@ class Plant:
             contact_force_N=self.uplift_force_N, collector_acceleration_m_per_s2=0.0,
             pantograph_displacement_m=state.q.copy(), pantograph_velocity_m_per_s=state.qd.copy(),
             pantograph_acceleration_m_per_s2=state.qdd.copy(),
-            support_uplift_m=self._support_uplift(self._section(state.first_span), state.u, state.first_span),
+            support_uplift_m=self._support_uplift(self.section(state.first_span), state.u, state.first_span),
             applied_force_N=0.0, in_contact=True, slack_droppers=0, active_set_iterations=0)
 
     # -- the time step ------------------------------------------------------------------------
@@ -272,7 +272,7 @@ class Plant:
         if not math.isfinite(force):
             raise PantoInputError(f'actuator force {actuator_force_N!r} N is not finite')
         first_span = state.first_span
-        section = self._section(first_span)
+        section = self.section(first_span)
         catenary_newmark, pantograph_newmark, contact_solver = section.catenary_newmark, self.pantograph_newmark, \
             section.contact
         n = catenary_newmark.size

@@ -127,7 +127,7 @@ def test_windowed_influence_columns_equal_full_solves(beijing_tianjin, dsa380):
     full = Plant(beijing_tianjin, dsa380, scenario)
     # Every "window" is the whole line; a fresh solver, as the plant cached its first elements when built.
     full.catenary_newmark.factor.window = full.catenary.dof_count
-    full._section(0).contact = ContactSolver(full.catenary, full.catenary_newmark.factor, full.kc, full.kd)
+    full.section(0).contact = ContactSolver(full.catenary, full.catenary_newmark.factor, full.kc, full.kd)
     a = simulate(windowed, steps=1500)
     b = simulate(full, steps=1500)
     np.testing.assert_allclose(a.contact_force_N, b.contact_force_N, rtol=0, atol=1e-9)

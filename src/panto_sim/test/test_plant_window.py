@@ -1,0 +1,122 @@
+"""The travelling window of spans (PlantScenario mesh 'window') against the full mesh, its absorbing ends and its size."""
+import numpy as np
+import pytest
+
+from panto_msgs_py.errors import PantoInputError
+from panto_sim.catenary import Catenary
+from panto_sim.metrics import STATISTIC_KEYS, run_figures
+from panto_sim.newmark import CatenaryNewmark, NewmarkCoefficients
+from panto_sim.offline import simulate
+from panto_sim.params import PlantScenario, WireParameters
+from panto_sim.plant import Plant
+
+
+def test_window_matches_the_full_mesh_on_sigma_and_every_en50318_statistic(beijing_tianjin, dsa380):
+    # 16 spans at 360 km/h (the fastest case, where the precursor wave ahead is strongest): the
+    # default 10-span window slides six times before and through the EN 50318 section (the two
+    # central spans). Acceptance of issue 11: sigma within 0.5 %, every statistic within 1 %.
+    # (Measured: within 2e-12 here; the forces part by more only from ~11 spans after the start,
+    # on any line length, e.g. sigma +0.07 % on the central spans of 30 spans: see the report of
+    # bench/plant.py's closing note.)
+    scenario = PlantScenario(speed_kmh=360.0, spans=16)
+    full = run_figures(simulate(Plant(beijing_tianjin, dsa380, scenario)))
+    windowed_plant = Plant(beijing_tianjin, dsa380, scenario.replace(mesh='window'))
+    window = run_figures(simulate(windowed_plant))
+    assert windowed_plant.mesh_spans == 10
+    assert window['std_N'] == pytest.approx(full['std_N'], rel=5e-3)
+    for key in STATISTIC_KEYS:
+        if key == 'loss_of_contact_percent':
+            assert window[key] == pytest.approx(full[key], abs=1e-9)     # 0 % on this line (no loss of contact)
+        else:
+            assert window[key] == pytest.approx(full[key], rel=1e-2), key
+    # The window is really a different model (else the test above proves nothing): not bit-identical.
+    assert window['std_N'] != full['std_N']
+
+
+def test_a_window_as_long_as_the_line_is_the_full_mesh_bit_for_bit(beijing_tianjin, dsa380):
+    scenario = PlantScenario(speed_kmh=320.0, spans=5)
+    full = simulate(Plant(beijing_tianjin, dsa380, scenario), steps=800)
+    whole = simulate(Plant(beijing_tianjin, dsa380, scenario.replace(mesh='window', window_spans=7)), steps=800)
+    np.testing.assert_array_equal(whole.contact_force_N, full.contact_force_N)
+    assert whole.dofs == full.dofs
+
+
+def test_the_active_system_does_not_grow_with_the_line(beijing_tianjin, dsa380):
+    # Start mid-way along a 100-span line: the window has open ends on both sides and slides as the
+    # pantograph moves on; its DOF count is that of a 10-span mesh, whatever the line's length.
+    span = beijing_tianjin.span_m
+    sizes = {}
+    for spans in (20, 100):
+        plant = Plant(beijing_tianjin, dsa380, PlantScenario(speed_kmh=360.0, spans=spans, mesh='window'),
+                      start_position_m=(spans // 2 + 0.9) * span)
+        state = plant.initial_state()
+        first_spans = {state.first_span}
+        for _ in range(int(1.5 * span / plant.speed / plant.dt)):        # 1.5 spans: at least one slide
+            state, outputs = plant.step(state, 0.0)
+            first_spans.add(state.first_span)
+            assert len(state.y) == 3 * plant.catenary.dof_count
+        assert len(first_spans) >= 2
+        assert len(outputs.support_uplift_m) == spans + 1                 # outputs still cover the whole line
+        sizes[spans] = {section.catenary.dof_count for section in plant.sections.values()}
+    assert sizes[20] == sizes[100]
+    # Both ends open: every node's 4 DOFs are free; 10 spans of the 0.5 m mesh.
+    nodes = Catenary(beijing_tianjin, 10, 0.5).mesh.node_count
+    assert sizes[100] == {4 * nodes}
+
+
+def test_open_ends_absorb_a_wave_leaving_the_window(beijing_tianjin):
+    # A pulse on a lone, undamped, bending-free contact wire runs into the end. A pinned end reflects
+    # it whole (energy kept); the dashpot sqrt(T rho) is the impedance of the wire beyond, so the
+    # wave leaves (d'Alembert): what stays is the discretisation's reflection, O((k h)^2), small
+    # for a pulse 10 elements wide.
+    line = beijing_tianjin.replace(damping_ratio=0.0, dropper_stiffness_N_per_m=1e-6, steady_arm_stiffness_N_per_m=0.0,
+                                   steady_arm_mass_kg=0.0, dropper_contact_clamp_mass_kg=0.0,
+                                   contact_wire=WireParameters(27000.0, 1.083, 0.0, 0.0))
+    coefficients = NewmarkCoefficients.of(2.5e-4, 0.25, 0.5)
+    remaining = {}
+    for open_ends in ((False, False), (True, True)):
+        catenary = Catenary(line, 3, 0.5, open_ends)
+        newmark = CatenaryNewmark(catenary.K, catenary.M, 0.0, 0.0, coefficients, catenary.boundary_damping)
+        n = catenary.dof_count
+        x = catenary.mesh.node_x
+        cw_w = catenary.reduced_index[4 * np.arange(len(x))]
+        cw_theta = catenary.reduced_index[4 * np.arange(len(x)) + 1]
+        centre, width = x[-1] - 20.0, 2.5                   # 20 m from the right end
+        bump = 0.01 * np.exp(-((x - centre) / width) ** 2)
+        y = np.zeros(3 * n)
+        inside = cw_w >= 0
+        # A right-running wave: u = f(x - c t), so v = -c f'(x - c t).
+        slope = -2.0 * (x - centre) / width ** 2 * bump
+        c = np.sqrt(27000.0 / 1.083)
+        y[cw_w[inside]] = bump[inside]
+        y[cw_theta[cw_theta >= 0]] = slope[cw_theta >= 0]
+        y[n + cw_w[inside]] = -c * slope[inside]
+        y[n + cw_theta[cw_theta >= 0]] = 0.0
+
+        def energy(y):
+            u, v = y[:n], y[n:2 * n]
+            return 0.5 * v @ (catenary.M @ v) + 0.5 * u @ (catenary.K @ u)
+
+        start = energy(y)
+        for _ in range(int(60.0 / c / coefficients.dt)):   # 60 m of travel: into the end and 40 m back
+            y_new = np.empty(3 * n)
+            newmark.free_response(y, y_new[:n])
+            newmark.update_rates(y, y_new)
+            y = y_new
+        remaining[open_ends] = energy(y) / start
+    assert remaining[(False, False)] == pytest.approx(1.0, abs=0.02)      # the pinned end keeps it all
+    assert remaining[(True, True)] < 0.01
+
+
+@pytest.mark.parametrize('changes, message', [
+    ({'mesh': 'coarse'}, "mesh='coarse' must be one of full, window"),
+    ({'window_spans': 2}, 'window_spans'),
+    ({'window_spans': 4.5}, 'window_spans=4.5 must be a whole number of spans in [3, 400]'),
+])
+def test_mesh_fields_are_one_line_errors(changes, message):
+    with pytest.raises(PantoInputError, match=message.replace('[', r'\[').replace(']', r'\]').replace('.', r'\.')):
+        PlantScenario(**changes)
+
+
+def test_the_default_mesh_is_the_full_line():
+    assert PlantScenario().mesh == 'full'
