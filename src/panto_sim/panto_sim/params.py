@@ -161,7 +161,8 @@ class PlantScenario:
     newmark_gamma: float = 0.5
     # 'full': the whole line is meshed. 'window': only window_spans spans around the pantograph, the
     # window sliding by whole spans with absorbing ends (plant.py), so a step costs the same on any
-    # line length; a window of at least ``spans`` spans is the full mesh.
+    # line length; a window of at least ``spans`` spans is the full mesh. Validated against the full
+    # mesh up to 30 spans (sigma within 0.1 %); on 100 spans sigma differs by up to 3 % (plant.py).
     mesh: str = 'full'
     window_spans: int = 10
 

@@ -13,10 +13,34 @@ Both nonlinearities (unilateral contact, slack droppers) are resolved exactly in
 effective stiffness K + a0 M + a1 C, factorised once (``banded.py``). The nonlinear forces act on a
 handful of DOFs, so they enter by superposition of cached influence columns K_eff^{-1} b.
 
+The mesh (PlantScenario.mesh) is the whole line ('full'), or a window of ``window_spans`` spans
+around the pantograph ('window', ``MeshSection``) so that a step costs the same on any line length,
+as real-time HIL catenary models do. The window slides by whole spans (the spans repeat, so the
+window is the same mesh wherever it lies and is factorised once per kind of ends): the span left
+behind is dropped, the span entering ahead starts at rest. Its open ends carry the dashpots
+sqrt(T rho) of the wires beyond (catenary.Catenary.boundary_damping), which absorb the waves
+leaving it; at the anchors of the line the window ends as the line does. A window at least as long
+as the line is the full mesh, bit for bit.
+
+Its limit (measured, Beijing-Tianjin, 10-span window): the contact force equals the full mesh's to
+1e-10 N until the first effect of the window's rear end reaches the pantograph. Each slide drops
+the wake of the span left behind; that disturbance runs forward at the contact wire's wave speed
+(158 m/s, faster than the train) and catches up after d / (c - v), d the spans behind the
+pantograph (about 6 spans of travel for the 4 behind of a 10-span window). It recurs at the
+span-passing frequency, the catenary's own, so it interferes with the response: on the central
+spans of 16, 20 and 30 spans sigma(F) is within 0.1 % of the full mesh and every EN 50318
+statistic within 0.3 %, but 50 spans into a 100-span line at 320 km/h sigma differs by -3.0 %
+(10-span window), +4.4 % (12), +0.1 % (16), +4.9 % (18), -1.1 % (20). A damping layer in the
+rear spans makes the error one-signed (about -1 %) without removing it.
+
 The plant holds parameters and caches only; ``initial_state()`` returns the static state and
 ``step(state, u)`` a new state and the outputs. A step is bounded by the banded solve (LAPACK
-dpbtrs, ~70 us for 4600 DOFs) and the sparse right-hand-side product (~35 us); the rest works on
-Python floats and cached small matrices.
+dpbtrs, 70-100 us for 4600 DOFs) and the sparse right-hand-side product (~35 us); the rest works
+on Python floats and cached small matrices. The solve is latency-bound, not arithmetic-bound:
+each row of its two triangular sweeps waits for the row before (a 5-term dot product or axpy, a
+subtraction and a division), so doing the same operations in a compiled loop is no faster
+(measured with numba: 140 us against dpbtrs's 124 us on the same machine, bit-identical);
+only a different order of operations, i.e. different round-off, would be.
 """
 import math
 import operator
@@ -130,6 +154,7 @@ class Plant:
         self.sections = {}          # MeshSection by open ends (left, right), built on first use
         self._shifts = {}
         first = self.section(self.first_span_at(self.start_position_m))
+        self._fixed_section = first if mesh_spans == scenario.spans else None     # the full mesh never slides
         self.catenary, self.catenary_newmark, self.contact = first.catenary, first.catenary_newmark, first.contact
         self.dropper_tension0 = first.dropper_tension0
         self.support_positions_m = line.span_m * np.arange(scenario.spans + 1) if mesh_spans < scenario.spans \
@@ -272,7 +297,7 @@ class Plant:
         if not math.isfinite(force):
             raise PantoInputError(f'actuator force {actuator_force_N!r} N is not finite')
         first_span = state.first_span
-        section = self.section(first_span)
+        section = self._fixed_section or self.section(first_span)
         catenary_newmark, pantograph_newmark, contact_solver = section.catenary_newmark, self.pantograph_newmark, \
             section.contact
         n = catenary_newmark.size
@@ -354,8 +379,9 @@ class Plant:
             pantograph_acceleration_m_per_s2=qdd_new, support_uplift_m=self._support_uplift(section, u_new, first_span),
             applied_force_N=force, in_contact=contact_force > 0.0, slack_droppers=len(slack),
             active_set_iterations=iterations)
-        next_first_span = self.first_span_at(x)
-        if next_first_span != first_span:            # the window slides on by a span (mesh 'window')
-            y_shifted, slack_shifted = self._shift(y_new, new_state.slack, first_span, next_first_span)
-            new_state = new_state._replace(y=y_shifted, slack=slack_shifted, first_span=next_first_span)
+        if self._fixed_section is None:
+            next_first_span = self.first_span_at(x)
+            if next_first_span != first_span:        # the window slides on by a span
+                y_shifted, slack_shifted = self._shift(y_new, new_state.slack, first_span, next_first_span)
+                new_state = new_state._replace(y=y_shifted, slack=slack_shifted, first_span=next_first_span)
         return new_state, outputs

@@ -15,9 +15,8 @@ def test_window_matches_the_full_mesh_on_sigma_and_every_en50318_statistic(beiji
     # 16 spans at 360 km/h (the fastest case, where the precursor wave ahead is strongest): the
     # default 10-span window slides six times before and through the EN 50318 section (the two
     # central spans). Acceptance of issue 11: sigma within 0.5 %, every statistic within 1 %.
-    # (Measured: within 2e-12 here; the forces part by more only from ~11 spans after the start,
-    # on any line length, e.g. sigma +0.07 % on the central spans of 30 spans: see the report of
-    # bench/plant.py's closing note.)
+    # Measured: within 2e-12 here, as the disturbance of the window's rear end (plant.py) reaches
+    # the pantograph only about 6 spans after the first slide, i.e. after this section.
     scenario = PlantScenario(speed_kmh=360.0, spans=16)
     full = run_figures(simulate(Plant(beijing_tianjin, dsa380, scenario)))
     windowed_plant = Plant(beijing_tianjin, dsa380, scenario.replace(mesh='window'))
