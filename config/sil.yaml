@@ -35,6 +35,8 @@ plant:
     graph_timeout_s: 60.0
     startup_settle_s: 1.5
     allow_supercritical: false
+    mesh: full
+    window_spans: 10
     analysis_spans: 2
 sensors:
   ros__parameters:

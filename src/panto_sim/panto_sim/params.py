@@ -152,6 +152,19 @@ def load_line(name_or_path):
     return line_from_dict(load_yaml_mapping(path), where=str(path))
 
 
+MESH_KINDS = ('full', 'window')
+#: Validated against the full mesh (tests/plant and the closing note of the change that added it).
+WINDOW_MESH_VALID_SPANS = 30
+
+
+def mesh_warning(scenario):
+    """One line when the travelling window is used beyond where it is validated, else None."""
+    if scenario.mesh != 'window' or scenario.window_spans >= scenario.spans or scenario.spans <= WINDOW_MESH_VALID_SPANS:
+        return None
+    return (f'mesh=window is validated against the full mesh up to {WINDOW_MESH_VALID_SPANS} spans (sigma(F) within '
+            f'0.1 %); on 100 spans sigma(F) differs by up to 3 % (the window\'s rear boundary): treat it as experimental')
+
+
 @dataclasses.dataclass(frozen=True)
 class PlantScenario:
     """How the plant is built and run: spans, speed, discretisation, contact-wire unevenness."""
@@ -164,8 +177,20 @@ class PlantScenario:
     unevenness_wavelength_m: float = 0.0    # lambda of Eq. (26); 0 = no unevenness
     newmark_beta: float = 0.25              # average acceleration: unconditionally stable, no numerical damping
     newmark_gamma: float = 0.5
+    # 'full': the whole line is meshed. 'window': only window_spans spans around the pantograph, the
+    # window sliding by whole spans with absorbing ends (plant.py), so a step costs the same on any
+    # line length; a window of at least ``spans`` spans is the full mesh. Validated against the full
+    # mesh up to 30 spans (sigma within 0.1 %); on 100 spans sigma differs by up to 3 % (plant.py).
+    mesh: str = 'full'
+    window_spans: int = 10
 
     def __post_init__(self):
+        if self.mesh not in MESH_KINDS:
+            raise PantoInputError(f'mesh={self.mesh!r} must be one of {", ".join(MESH_KINDS)}')
+        if isinstance(self.window_spans, bool) or not require_finite('window_spans', self.window_spans).is_integer():
+            raise PantoInputError(f'window_spans={self.window_spans!r} must be a whole number of spans in [3, 400]')
+        object.__setattr__(self, 'window_spans', int(self.window_spans))
+        require_range('window_spans', self.window_spans, 3, 400)
         _number('speed', self.speed_kmh, 1.0, 500.0, unit='km/h')
         if isinstance(self.spans, bool) or not require_finite('spans', self.spans).is_integer():
             raise PantoInputError(f'spans={self.spans!r} must be a whole number of spans in [3, 400]')

@@ -50,7 +50,7 @@ from panto_msgs_py.pantograph import load_pantograph
 from panto_sim.actuator import ActuatorModel
 from panto_sim.lockstep import LockstepScheduler, LockstepSettings, last_step
 from panto_sim.metrics import central_section, en50318_statistics
-from panto_sim.params import PlantScenario, check_speed_against_wave_speed, load_line
+from panto_sim.params import MESH_KINDS, PlantScenario, check_speed_against_wave_speed, load_line, mesh_warning
 from panto_sim.plant import Plant, PlantDivergedError
 from panto_sim.resources import check_run_memory, estimate_run_bytes, run_size
 
@@ -99,20 +99,26 @@ class PlantParameters(ScenarioParameters):
                                                    '(research; refused otherwise)', read_only=True)
     analysis_spans: int = param_field(2, 'spans of the EN 50318 analysis section, centred on the line', '', 1, 400,
                                       read_only=True)
+    mesh: str = param_field(PlantScenario.mesh, 'full: mesh the whole line; window: window_spans spans travelling '
+                                                'with the pantograph', choices=MESH_KINDS, read_only=True)
+    window_spans: int = param_field(PlantScenario.window_spans, 'spans of the travelling window (mesh window)', '',
+                                    3, 400, read_only=True)
 
 
 def build_plant(p, log):
     """The plant core the scenario parameters describe, after the speed and memory limits (as offline)."""
     scenario = PlantScenario(speed_kmh=p.speed, spans=p.spans, dt_s=p.dt, element_length_m=p.element_length,
                              unevenness_amplitude_m=p.unevenness_amplitude,
-                             unevenness_wavelength_m=p.unevenness_wavelength)
+                             unevenness_wavelength_m=p.unevenness_wavelength, mesh=p.mesh,
+                             window_spans=p.window_spans)
     line, pantograph = load_line(p.line), load_pantograph(p.pantograph)
     steps, dofs, supports = run_size(line, scenario)
     check_run_memory(estimate_run_bytes(steps, dofs, pantograph.mass_count, supports),
                      what=f'speed={p.speed:g} km/h, spans={p.spans}, dt={p.dt:g} s')
-    warning = check_speed_against_wave_speed(line, p.speed, allow_supercritical=p.allow_supercritical)
-    if warning:
-        log.warning(warning)
+    for warning in (check_speed_against_wave_speed(line, p.speed, allow_supercritical=p.allow_supercritical),
+                    mesh_warning(scenario)):
+        if warning:
+            log.warning(warning)
     return Plant(line, pantograph, scenario)
 
 

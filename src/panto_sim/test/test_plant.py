@@ -127,7 +127,7 @@ def test_windowed_influence_columns_equal_full_solves(beijing_tianjin, dsa380):
     full = Plant(beijing_tianjin, dsa380, scenario)
     # Every "window" is the whole line; a fresh solver, as the plant cached its first elements when built.
     full.catenary_newmark.factor.window = full.catenary.dof_count
-    full.contact = ContactSolver(full.catenary, full.catenary_newmark.factor, full.kc, full.kd)
+    full.section(0).contact = ContactSolver(full.catenary, full.catenary_newmark.factor, full.kc, full.kd)
     a = simulate(windowed, steps=1500)
     b = simulate(full, steps=1500)
     np.testing.assert_allclose(a.contact_force_N, b.contact_force_N, rtol=0, atol=1e-9)
@@ -245,6 +245,7 @@ def test_an_active_set_that_does_not_settle_is_a_divergence_naming_the_step(beij
     state = plant.initial_state()
     for _ in range(first_change - 1):
         state, _ = plant.step(state, 0.0)
-    with pytest.raises(PlantDivergedError, match=rf'^contact/dropper active set did not settle in 1 iterations at '
-                                                 rf'step {first_change}$'):
+    with pytest.raises(PlantDivergedError, match=rf'^the plant diverged at step {first_change} '
+                                                 rf'\(t = {first_change * 1e-3:.4f} s\): contact/dropper active set '
+                                                 rf'did not settle in 1 iterations$'):
         plant.step(state, 0.0)

@@ -24,7 +24,7 @@ from panto_controller.stiffness_fit import fit_gaussian_stiffness, load_stiffnes
 from panto_msgs_py.config import config_dir
 from panto_msgs_py.errors import PantoInputError
 from panto_msgs_py.pantograph import load_pantograph
-from panto_sim.params import PlantScenario, check_speed_against_wave_speed, load_line
+from panto_sim.params import PlantScenario, check_speed_against_wave_speed, load_line, mesh_warning
 from panto_sim.plant import Plant
 from panto_sim.resources import check_run_memory, estimate_run_bytes, run_size
 
@@ -55,8 +55,9 @@ def check_scenario_limits(scenario, line=None):
     steps, dofs, supports = run_size(line, scenario.plant_scenario())
     check_run_memory(estimate_run_bytes(steps, dofs, load_pantograph(scenario.pantograph).mass_count, supports),
                      what=f'speed={scenario.speed_kmh:g} km/h, spans={scenario.spans}, dt={scenario.dt_s:g} s')
-    warning = check_speed_against_wave_speed(line, scenario.speed_kmh, allow_supercritical=scenario.allow_supercritical)
-    return [warning] if warning else []
+    warnings = [check_speed_against_wave_speed(line, scenario.speed_kmh, allow_supercritical=scenario.allow_supercritical),
+                mesh_warning(scenario.plant_scenario())]
+    return [warning for warning in warnings if warning]
 
 
 def build_plant(scenario):
