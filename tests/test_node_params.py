@@ -132,3 +132,49 @@ def test_wildcard_key_of_another_node_is_refused_by_the_contract_rule(tmp_path):
     assert result.returncode == 2
     assert result.stderr.strip() == (f"sensors: error: unknown parameter 'force_timeout_s' in {wild} (block /**), "
                                      "which is no scenario parameter and not declared by this node")
+
+
+# -- what rcl drops silently: a -p value of another type than the params file's, a block for no node
+from panto_msgs_py.param_overrides import rcl_value            # noqa: E402
+from panto_msgs_py.ros_node import run_node                    # noqa: E402
+from panto_sim.plant_node import PlantNode                     # noqa: E402
+from panto_sim.sensor_node import SensorNode                   # noqa: E402
+
+
+def test_rcl_value_types_as_rcl_does():
+    # rcl_yaml_param_parser: YAML 1.1 bool spellings, strtoll base 0, strtod (1e5 is a float), quotes = string
+    assert [rcl_value(t) for t in ('abc', '3.5', '12', '1e5', 'yes', 'Off', '0x10', "'12'", '.inf')] == [
+        'abc', 3.5, 12, 1e5, True, False, 16, '12', float('inf')]
+    assert rcl_value('[1.0, 2e3, 3]') == [1.0, 2000.0, 3]
+
+
+@pytest.mark.parametrize('with_file', [True, False], ids=['params-file', 'no-file'])
+@pytest.mark.parametrize('override,line', [
+    ('speed:=abc', "plant: error: speed='abc' is a string, expected a float"),
+    ('spans:=3.5', 'plant: error: spans=3.5 is a float, expected an integer'),
+    ('speed:=300', 'plant: error: speed=300 is an integer, expected a float: write 300.0'),
+])
+def test_wrong_type_on_the_command_line_is_refused_with_or_without_params_file(with_file, override, line, capsys):
+    # with config/sil.yaml rcl kept the file's 280.0 / 12 and dropped the -p value without a word
+    files = ['--params-file', str(SIL)] if with_file else []
+    status = run_node(PlantNode, ['panto-plant', '--ros-args', *files, '-p', override], prog='plant')
+    err = capsys.readouterr().err.strip()
+    assert (status, err) == (2, line)
+
+
+@pytest.mark.parametrize('block,meant', [('plantt', 'plant'), ('estimater', 'estimator'), ('sensor', 'sensors')])
+def test_misspelled_node_block_is_refused_with_did_you_mean(block, meant, tmp_path, capsys):
+    user = tmp_path / 'user.yaml'
+    user.write_text(f'{block}:\n  ros__parameters:\n    speed: 300.0\n')
+    status = run_node(SensorNode, ['panto-sensors', '--ros-args', '--params-file', str(SIL),
+                                   '--params-file', str(user)], prog='sensors')
+    err = capsys.readouterr().err.strip()
+    assert status == 2
+    assert err == (f"sensors: error: unknown node '{block}' in {user}: the panto nodes are plant, sensors, "
+                   f"estimator, controller, recorder, replay; did you mean '{meant}'?")
+
+
+def test_misspelled_node_in_a_p_override_is_refused(capsys):
+    status = run_node(PlantNode, ['panto-plant', '--ros-args', '-p', 'plnat:speed:=300.0'], prog='plant')
+    assert status == 2
+    assert capsys.readouterr().err.strip().endswith("did you mean 'plant'?")

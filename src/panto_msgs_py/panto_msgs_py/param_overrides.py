@@ -1,17 +1,28 @@
-"""The rcl command line read as rcl reads it, and the check that refuses overrides nobody declares.
+"""The rcl command line read as rcl reads it, and the checks that refuse what rcl would silently drop.
 
 rclpy ignores a ``-p`` / ``--params-file`` parameter that the node does not declare, so a typo
 (``sped: 300.0``) would silently run at the default. :func:`command_line_overrides` lists the
 overrides of an argv (``--params-file`` blocks with their node patterns, ``-p``);
-:func:`check_command_line_overrides` applies the rule. Pure Python: the node passes its argv and
-the names it declared (panto_msgs_py.ros_node.declare_node_parameters).
+:func:`check_command_line_overrides` applies the rule. Two more silent drops are refused:
+
+* a ``-p`` value whose type differs from the params file's value of the same key is dropped by
+  rcl (``--params-file sil.yaml -p speed:=abc`` runs at 280 km/h), so every ``-p`` value this
+  node declares is read as rcl reads it (:func:`rcl_value`) and type/range checked against the
+  node's schema (:func:`check_command_line_values`), params file or not;
+* a block (or ``-p node:key:=``) naming a node that does not exist (``plantt:``) applies to
+  nobody: :func:`check_node_names` refuses it with a did-you-mean.
+
+Pure Python: the node passes its argv, its name and its schema (panto_msgs_py.ros_node).
 """
+import difflib
 import re
 
 import yaml
 
-from panto_msgs_py.param_schema import ROS_BUILTIN_PARAMETERS, flatten_mapping, parameter_specs, unknown_key_error
-from panto_msgs_py.scenario_params import ScenarioParameters
+from panto_msgs_py.errors import PantoInputError
+from panto_msgs_py.param_schema import (ROS_BUILTIN_PARAMETERS, check_value, flatten_mapping, parameter_specs,
+                                        unknown_key_error)
+from panto_msgs_py.scenario_params import NODE_NAMES, ScenarioParameters
 
 SCENARIO_PARAMETER_NAMES = frozenset(spec.name for spec in parameter_specs(ScenarioParameters))
 """What a ``/**`` key may name without this node declaring it."""
@@ -119,3 +130,110 @@ def check_command_line_overrides(argv, fully_qualified_name, declared, wildcard_
             if name not in wildcard_names:
                 raise unknown_key_error('', name, set(wildcard_names) | declared,
                                         f'{where}, which is no scenario parameter and not declared by this node')
+
+
+# rcl_yaml_param_parser's plain-scalar booleans (parse.c, get_value): YAML 1.1 spellings.
+_RCL_TRUE = frozenset({'Y', 'y', 'yes', 'Yes', 'YES', 'true', 'True', 'TRUE', 'on', 'On', 'ON'})
+_RCL_FALSE = frozenset({'N', 'n', 'no', 'No', 'NO', 'false', 'False', 'FALSE', 'off', 'Off', 'OFF'})
+_RCL_SPECIAL_FLOATS = {'.nan': float('nan'), '.NaN': float('nan'), '.NAN': float('nan'),
+                       '.inf': float('inf'), '.Inf': float('inf'), '.INF': float('inf'),
+                       '+.inf': float('inf'), '+.Inf': float('inf'), '+.INF': float('inf'),
+                       '-.inf': float('-inf'), '-.Inf': float('-inf'), '-.INF': float('-inf')}
+
+
+def _rcl_scalar(text):
+    """A plain YAML scalar typed as rcl types it: bool spelling, then a whole integer (strtoll
+    base 0, so ``0x10`` is 16), then a whole float (strtod: ``1e5`` is a float), else a string."""
+    if text in _RCL_TRUE:
+        return True
+    if text in _RCL_FALSE:
+        return False
+    stripped = text.strip()
+    try:
+        return int(stripped, 0)
+    except ValueError:
+        pass
+    if re.fullmatch(r'[+-]?0[0-7]+', stripped):      # strtoll base 0: a leading 0 is octal
+        return int(stripped, 8)
+    if stripped in _RCL_SPECIAL_FLOATS:
+        return _RCL_SPECIAL_FLOATS[stripped]
+    try:
+        return float(stripped)
+    except ValueError:
+        return text
+
+
+def rcl_value(text):
+    """The value rcl gives ``-p name:=text``: a quoted scalar is a string, ``[...]`` a list of scalars."""
+    stripped = text.strip()
+    if len(stripped) >= 2 and stripped[0] == stripped[-1] and stripped[0] in '\'"':
+        return stripped[1:-1]
+    if stripped.startswith('['):
+        try:
+            items = yaml.safe_load(stripped)
+        except yaml.YAMLError:
+            return text
+        if isinstance(items, list):
+            # re-typed one by one: PyYAML reads 1e5 as a string (YAML 1.1) where rcl reads a float
+            return [_rcl_scalar(item) if isinstance(item, str) else item for item in items]
+        return text
+    return _rcl_scalar(text)
+
+
+def _command_line_values(argv):
+    """``[(where, pattern, name, value)]`` of the ``-p`` overrides of ``argv``'s ``--ros-args``."""
+    found = []
+    in_ros = False
+    tokens = list(argv or [])
+    i = 0
+    while i < len(tokens):
+        token = tokens[i]
+        if token == '--ros-args':
+            in_ros = True
+        elif token == '--':
+            in_ros = False
+        elif in_ros and token in _ROS_FLAGS_WITH_VALUE and i + 1 < len(tokens):
+            value = tokens[i + 1]
+            i += 1
+            if token in ('-p', '--param') and ':=' in value:
+                target, _, text = value.partition(':=')
+                node, _, name = target.rpartition(':')
+                pattern = '/' + node.strip('/') if node else '/**'
+                found.append((f'-p {value}', pattern, name, rcl_value(text)))
+        i += 1
+    return found
+
+
+def check_command_line_values(argv, fully_qualified_name, specs):
+    """Type and range check every ``-p`` value of ``argv`` that applies to this node, as rcl reads it.
+
+    rcl drops a ``-p`` value whose type differs from the params file's value of the same key
+    (``--params-file sil.yaml -p spans:=3.5`` runs 12 spans), so the value the node finally gets
+    says nothing about what was asked: the asked value is checked here, against ``specs``
+    (the node's :func:`~panto_msgs_py.param_schema.parameter_specs`). Raises one
+    :class:`PantoInputError` line, the same line the node prints without a params file.
+    """
+    by_name = {spec.name: spec for spec in specs}
+    for _, pattern, name, value in _command_line_values(argv):
+        if name in by_name and node_pattern_matches(pattern, fully_qualified_name):
+            check_value(by_name[name], value)
+
+
+def check_node_names(argv, fully_qualified_name, node_names=NODE_NAMES):
+    """Refuse a params-file block or ``-p node:key:=`` naming a node that is not in the graph.
+
+    rcl applies ``plantt: ros__parameters:`` to a node named ``plantt``: nobody, so the plant
+    would silently run on its defaults. A pattern whose last part is neither a wildcard, one of
+    ``node_names``, nor this node's own (possibly remapped) name is refused, with a did-you-mean.
+    """
+    own = fully_qualified_name.rstrip('/').rsplit('/', 1)[-1]
+    known = set(node_names) | {own}
+    for where, pattern, _ in command_line_overrides(argv):
+        node = pattern.rstrip('/').rsplit('/', 1)[-1]
+        if node in ('*', '**', '') or node in known:
+            continue
+        close = difflib.get_close_matches(node, sorted(known), n=1)
+        hint = f"; did you mean '{close[0]}'?" if close else ''
+        where = where.replace(f' (block {pattern})', '')
+        raise PantoInputError(f"unknown node '{node}' in {where}: the panto nodes are "
+                              f"{', '.join(node_names)}{hint}")

@@ -23,7 +23,8 @@ from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.experimental import EventsExecutor
 
 from panto_msgs_py.errors import EXIT_BAD_INPUT, PantoInputError
-from panto_msgs_py.param_overrides import check_command_line_overrides
+from panto_msgs_py.param_overrides import check_command_line_overrides, check_command_line_values, check_node_names
+from panto_msgs_py.param_schema import parameter_specs
 from panto_msgs_py.profiling import CallbackTimer, start_profile, stop_profile
 from panto_msgs_py.ros_params import declare_from_dataclass
 
@@ -90,10 +91,16 @@ def refuse_unknown_overrides(node, argv):
 
 
 def declare_node_parameters(node, cls, argv=None):
-    """``declare_from_dataclass(node, cls)``, then (with an ``argv``) the unknown-override check.
+    """``declare_from_dataclass(node, cls)``, with an ``argv`` the checks of what rcl would drop:
 
-    Both run before the node builds anything expensive, so a refused parameter costs no start-up.
+    before declaring, a block or ``-p`` naming a node that does not exist and a ``-p`` value of the
+    wrong type (rcl drops it silently when a params file sets the same key); after, an override
+    this node does not declare. All run before the node builds anything expensive, so a refused
+    parameter costs no start-up.
     """
+    if argv is not None:
+        check_node_names(argv, node.get_fully_qualified_name())
+        check_command_line_values(argv, node.get_fully_qualified_name(), parameter_specs(cls))
     params = declare_from_dataclass(node, cls)
     if argv is not None:
         refuse_unknown_overrides(node, argv)

@@ -22,6 +22,9 @@ DEFAULT_DT_S = 1e-3
 DEFAULT_ELEMENT_LENGTH_M = 0.5
 EXIT_FAILURE = 1
 RECORDER_NODE = 'recorder'      # the recorder's node name: the plant waits for it (wait_for_recorder)
+#: The node names of the panto graph: a params-file block (or ``-p node:name:=``) naming another
+#: node is a typo rcl would silently apply to nobody (panto_msgs_py.param_overrides).
+NODE_NAMES = ('plant', 'sensors', 'estimator', 'controller', RECORDER_NODE, 'replay')
 
 
 @dataclasses.dataclass(frozen=True)
