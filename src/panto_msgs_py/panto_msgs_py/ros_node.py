@@ -12,15 +12,29 @@
   Context for launch-free tests and in-process graphs, as rclpy's own tests do: created, init,
   then shut down *and* destroyed (``Context.destroy``), so its rcl handle does not outlive it.
 * :func:`make_executor`, :func:`spin_until`, :func:`say`.
+
+Signals: a SIGINT or SIGTERM at any moment of :func:`run_node` ends the node quietly: no
+traceback, at most the node's own one-line summary, exit status 128 + signal number (130, 143)
+unless the node set its own non-zero ``exit_code``. :class:`_StopSignals` records the signal
+under rclpy's handlers (which chain to it after shutting the context down) and raises
+KeyboardInterrupt only while the node is being built (a long pure-Python set-up would otherwise
+run to its end); while spinning, the shut-down context ends the loop; ``finish()`` runs with
+rclpy's handlers off and nothing raised, so a signal then cannot turn the summary into a
+traceback or a rosout error. A node built
+while the context is shut down fails with ``RCLError: ... context is invalid``: after a signal
+that is the stop, not an error.
 """
 import contextlib
 import os
+import signal
 import sys
+import threading
 import time
 
 import rclpy
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.experimental import EventsExecutor
+from rclpy.signals import uninstall_signal_handlers
 
 from panto_msgs_py.errors import EXIT_BAD_INPUT, PantoInputError
 from panto_msgs_py.param_overrides import check_command_line_overrides, check_command_line_values, check_node_names
@@ -107,6 +121,40 @@ def declare_node_parameters(node, cls, argv=None):
     return params
 
 
+class _StopSignals:
+    """SIGINT / SIGTERM recorded (``received``); KeyboardInterrupt raised only while ``interruptible``.
+
+    Installed before ``rclpy.init`` so rclpy's handlers, installed on top, chain to it. Only in
+    the main thread (``signal.signal`` refuses elsewhere, e.g. a node run from a test's thread).
+    """
+
+    SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+    def __init__(self):
+        self.received = None
+        self.interruptible = True
+        self._previous = {}
+        if threading.current_thread() is threading.main_thread():
+            self._previous = {signum: signal.signal(signum, self._on_signal) for signum in self.SIGNALS}
+
+    def _on_signal(self, signum, frame):
+        if self.received is None:
+            self.received = signum
+        if self.interruptible:
+            self.interruptible = False    # once: the clean-up that follows must not be interrupted
+            raise KeyboardInterrupt
+
+    def status(self, own_status):
+        """The node's own non-zero status, else 128 + the signal (the shell's convention), else 0."""
+        if own_status or self.received is None:
+            return own_status
+        return 128 + int(self.received)
+
+    def restore(self):
+        for signum, handler in self._previous.items():
+            signal.signal(signum, handler)
+
+
 def run_node(node_class, args=None, prog=None, drive=None):
     """The Jazzy ``main()`` shape around ``node_class(argv=...)``; returns the exit status.
 
@@ -116,9 +164,23 @@ def run_node(node_class, args=None, prog=None, drive=None):
     """
     prog = prog or os.path.basename(sys.argv[0] or node_class.__name__)
     argv = list(sys.argv if args is None else args)
+    stop = _StopSignals()
+    try:
+        return _run_node(node_class, argv, prog, drive, stop)
+    except KeyboardInterrupt:        # a signal before rclpy.init finished: nothing to clean up
+        return stop.status(0)
+    finally:
+        stop.restore()
+
+
+def _run_node(node_class, argv, prog, drive, stop):
     try:
         rclpy.init(args=argv)
+    except KeyboardInterrupt:
+        raise
     except Exception as error:      # malformed --ros-args: rcl's message, one line
+        if stop.received is not None:
+            return stop.status(0)
         print(f'{prog}: error: {" ".join(str(error).split())}', file=sys.stderr)
         return EXIT_BAD_INPUT
     node = profiler = None
@@ -130,8 +192,17 @@ def run_node(node_class, args=None, prog=None, drive=None):
         try:
             node = node_class(argv=argv)
         except PantoInputError as error:
+            if stop.received is not None:      # stopped while refusing: the stop is the news
+                return stop.status(0)
             print(f'{prog}: error: {error}', file=sys.stderr)
             return EXIT_BAD_INPUT
+        except KeyboardInterrupt:
+            return stop.status(0)
+        except Exception:
+            if stop.received is not None or not rclpy.ok():   # RCLError: the context was shut down by a signal
+                return stop.status(0) or 128 + signal.SIGINT
+            raise
+        stop.interruptible = False
         executor = make_executor(os.environ.get('PANTO_EXECUTOR', 'events'), rclpy.get_default_context())
         executor.add_node(node)
         profiler = start_profile()
@@ -142,18 +213,31 @@ def run_node(node_class, args=None, prog=None, drive=None):
                 executor.spin_once(timeout_sec=0.05)
             else:
                 drive(executor, node)
-        status = getattr(node, 'exit_code', 0)
+        status = stop.status(getattr(node, 'exit_code', 0))
     except (KeyboardInterrupt, ExternalShutdownException):
-        status = getattr(node, 'exit_code', 0) if node is not None else 0
+        status = stop.status(getattr(node, 'exit_code', 0) if node is not None else 0)
+    except Exception:
+        if stop.received is None and rclpy.ok():
+            raise
+        # a callback on the context a signal shut down (publishing on a dead context): the stop
+        status = stop.status(getattr(node, 'exit_code', 0) if node is not None else 0)
     finally:
+        stop.interruptible = False
         stop_profile(profiler, prog)
         if timing is not None and hasattr(timing, '_started'):
             timing.report(prog)
         if node is not None:
+            # rclpy's handlers off: a signal now is only recorded, so it cannot shut the context down
+            # under the summary ("Failed to publish log message to rosout: ... context is invalid")
+            uninstall_signal_handlers()
             try:
                 node.finish()
             except Exception as error:   # a summary must never turn a clean stop into a traceback
-                print(f'{prog}: error while finishing: {error}', file=sys.stderr)
-            node.destroy_node()
+                if stop.received is None:
+                    print(f'{prog}: error while finishing: {error}', file=sys.stderr)
+            try:
+                node.destroy_node()
+            except Exception:            # noqa: BLE001 (a context shut down under it: nothing left to free)
+                pass
         rclpy.try_shutdown()
-    return status
+    return stop.status(status)
