@@ -1,4 +1,5 @@
 """Faults: malformed inputs dropped and counted, a dead sensor node, a diverging plant, stop on timeout."""
+import json
 import math
 
 import numpy as np
@@ -137,3 +138,35 @@ def test_diverging_plant_stops_with_one_line_after_publishing(capsys, monkeypatc
             'settle in 50 iterations at step 21')
     finally:
         graph.close()
+
+
+# -- deadlines: a loop that never answers, a graph that never forms: one line, exit 1 (run_node in-process)
+from panto_msgs_py.ros_node import run_node          # noqa: E402
+from panto_sim.plant_node import PlantNode           # noqa: E402
+
+_SMALL = ['-p', 'spans:=3', '-p', 'distance_m:=10.0', '-p', 'startup_settle_s:=0.0']
+
+
+def _plant(capfd, *overrides):
+    status = run_node(PlantNode, ['panto-plant', '--ros-args', *_SMALL, *overrides], prog='plant')
+    captured = capfd.readouterr()
+    return status, [line for line in captured.err.splitlines() if line.startswith('plant: ')], captured.out
+
+
+def test_plant_without_a_controller_gives_up_with_one_line(capfd):
+    # wait_for_graph false and nobody answers: 0 N fallbacks, then give_up_after_s (was: hours, a warning per step)
+    status, errors, out = _plant(capfd, '-p', 'wait_for_graph:=false', '-p', 'actuator_timeout_s:=0.2',
+                                 '-p', 'give_up_after_s:=1.0')
+    assert status == 1
+    assert errors == ['plant: error: no controller/actuator_force for 1 s (none yet; give_up_after_s): '
+                      'is the controller running?']
+    summary = json.loads(out.strip().splitlines()[-1])
+    assert summary['exit_code'] == 1 and summary['diagnostics']['actuator_timeouts'] == len(summary['fallback_steps'])
+    assert 3 <= len(summary['fallback_steps']) <= 5          # 1 s / 0.2 s, less the ticks' granularity
+
+
+def test_plant_whose_graph_never_forms_stops_with_one_line(capfd):
+    status, errors, _ = _plant(capfd, '-p', 'graph_timeout_s:=0.5')
+    assert status == 1
+    assert errors == ['plant: error: the graph is incomplete after graph_timeout_s=0.5 s: no subscriber on '
+                      'plant/pantograph_state (0/1)']

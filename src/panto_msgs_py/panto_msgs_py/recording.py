@@ -2,7 +2,14 @@
 
 Reads files cut short by a kill (no summary) up to their last complete record. Decoding uses
 mcap_ros2's public decoder; :func:`step_groups` hands the replay node the raw CDR per sim step.
+
+Hostile files: an empty file or one that is no MCAP raises :class:`RecordingError` (one line:
+the file and what is wrong). A chunk that does not decompress or fails its CRC (one flipped bit)
+is skipped, not fatal: the readers go on with the next chunk and list it in ``skipped``
+(:class:`SkippedChunk`: file, byte offset, length, reason), ``RunData.skipped`` for
+:func:`read_run`, so the caller can say which part of which file is missing.
 """
+import dataclasses
 import io
 import json
 import struct
@@ -10,8 +17,8 @@ import struct
 import numpy as np
 from mcap.exceptions import EndOfFile, McapError
 from mcap.opcode import Opcode
-from mcap.records import Channel, Message, Metadata, Schema
-from mcap.stream_reader import StreamReader
+from mcap.records import Channel, Chunk, Message, Metadata, Schema
+from mcap.stream_reader import StreamReader, breakup_chunk
 from mcap_ros2.decoder import DecoderFactory
 
 from panto_msgs_py import topics
@@ -21,7 +28,39 @@ from panto_msgs_py.stamps import ns_from_stamp
 from panto_msgs_py.topics import resolve_topic_name
 
 _MAGIC_SIZE = 8
+_MCAP_MAGIC = b'\x89MCAP0\r\n'
 _RECORD_HEADER = struct.Struct('<BQ')
+
+
+class RecordingError(ValueError):
+    """A file that is no readable run: ``str`` is one line naming the file and what is wrong."""
+
+    def __init__(self, path, reason):
+        super().__init__(f'{path}: {reason}')
+        self.path, self.reason = str(path), reason
+
+
+@dataclasses.dataclass(frozen=True)
+class SkippedChunk:
+    """A record the reader could not use and skipped: where it is in which file, and why."""
+
+    path: str
+    offset: int            # byte offset of the record's opcode in the file
+    length: int            # bytes of the record, header included
+    reason: str
+
+    def __str__(self):
+        return f'{self.path}: skipped {self.length} bytes at byte offset {self.offset} ({self.reason})'
+
+
+def _check_magic(path, stream):
+    """Refuse an empty file and one that does not start with the MCAP magic (a text file, a .npz)."""
+    stream.seek(0)
+    head = stream.read(_MAGIC_SIZE)
+    if not head:
+        raise RecordingError(path, 'empty file (0 bytes): not an MCAP recording')
+    if head != _MCAP_MAGIC:
+        raise RecordingError(path, 'not an MCAP file (it does not start with the MCAP magic bytes)')
 
 
 def _complete_length(stream):
@@ -60,35 +99,62 @@ class _Prefix(io.RawIOBase):
         return len(data)
 
 
-def iter_records(path, emit_chunks=False):
+def _record_at(opcode, length, body):
+    """The one record ``opcode, length, body`` parsed by mcap's own reader (chunks not broken up)."""
+    data = io.BytesIO(_RECORD_HEADER.pack(opcode, length) + body)
+    return next(iter(StreamReader(data, skip_magic=True, emit_chunks=True).records), None)
+
+
+def iter_records(path, emit_chunks=False, skipped=None):
     """Yield ``(record, complete)`` for every whole record of an MCAP file, even a truncated one.
 
     ``complete`` is False when the file has no footer (cut short); reading stops at the last
-    record that is entirely in the file. ``emit_chunks`` skips decompressing chunks.
+    record that is entirely in the file. ``emit_chunks`` skips decompressing chunks. A chunk
+    (or other record) that cannot be read, e.g. one flipped bit in its compressed data or a
+    CRC mismatch, is skipped and appended to ``skipped`` as a :class:`SkippedChunk` (when a
+    list is given). Raises :class:`RecordingError` for an empty or non-MCAP file.
     """
     with open(path, 'rb') as stream:
+        _check_magic(path, stream)
         limit, complete = _complete_length(stream)
-        reader = StreamReader(io.BufferedReader(_Prefix(stream, limit)), validate_crcs=True,
-                              emit_chunks=emit_chunks)
-        try:
-            for record in reader.records:
-                yield record, complete
-        except EndOfFile:
-            return
+        position = _MAGIC_SIZE
+        while position + _RECORD_HEADER.size <= limit:
+            stream.seek(position)
+            opcode, length = _RECORD_HEADER.unpack(stream.read(_RECORD_HEADER.size))
+            body = stream.read(length)
+            offset, position = position, position + _RECORD_HEADER.size + length
+            try:
+                record = _record_at(opcode, length, body)
+                inner = [record] if emit_chunks or not isinstance(record, Chunk) else \
+                    breakup_chunk(record, validate_crc=True)
+            except Exception as error:     # noqa: BLE001 (zstd, lz4, CRC, struct: any corruption skips the record)
+                if skipped is not None:
+                    skipped.append(SkippedChunk(str(path), offset, _RECORD_HEADER.size + length,
+                                                f'{type(error).__name__}: {" ".join(str(error).split())}'))
+                continue
+            for item in inner:
+                if item is not None:
+                    yield item, complete
+            if opcode == Opcode.FOOTER:
+                return
 
 
-def iter_decoded(path, topics=None, metadata=None):
+def iter_decoded(path, topics=None, metadata=None, skipped=None):
     """Yield ``(topic, schema_name, log_time_ns, decoded_message)`` in file order.
 
     ``topics`` filters by name (relative names resolve under ``/``); metadata records met on the
-    way are put into the ``metadata`` dict when one is given. Decoding uses mcap_ros2.
+    way are put into the ``metadata`` dict when one is given. Decoding uses mcap_ros2. Corrupt
+    chunks are skipped into ``skipped`` (:func:`iter_records`), and so are the messages of a
+    channel whose definition was in one.
     """
     wanted = None if topics is None else {resolve_topic_name(t) for t in topics}
     factory = DecoderFactory()
     schemas, channels, decoders = {}, {}, {}
-    for record, _ in iter_records(path):
+    for record, _ in iter_records(path, skipped=skipped):
         if isinstance(record, Message):
-            channel = channels[record.channel_id]
+            channel = channels.get(record.channel_id)
+            if channel is None or channel.schema_id not in schemas:
+                continue                   # its channel record was in a skipped chunk
             if wanted is not None and channel.topic not in wanted:
                 continue
             decoder = decoders.get(channel.id)
@@ -109,11 +175,14 @@ def iter_decoded(path, topics=None, metadata=None):
 class RunData(dict):
     """``{topic: arrays}`` keyed by fully qualified names; relative names look up under ``/``.
 
-    ``complete`` is False for a file cut short (no summary); ``metadata`` holds its records.
+    ``complete`` is False for a file cut short (no summary); ``metadata`` holds its records;
+    ``skipped`` lists the :class:`SkippedChunk` records that could not be read (corrupt chunks:
+    file, byte offset, length, reason), empty for a sound file.
     """
 
     complete = True
     metadata = None
+    skipped = ()
 
     def __missing__(self, key):
         if isinstance(key, str) and not key.startswith('/') and '/' + key in self:
@@ -180,10 +249,12 @@ def read_run(path, topics=None):
     PointStamped ``point, x, y, z``; Clock ``t_ns``; Float64MultiArray ``data, labels`` and, for
     the gain layout, ``K, gamma``; DiagnosticArray ``messages, counts``; anything else
     ``messages``. ``t_ns`` is the header stamp (the clock value for /clock, else log time).
-    Reads files cut short by a kill up to their last complete chunk (``run.complete`` False).
+    Reads files cut short by a kill up to their last complete chunk (``run.complete`` False),
+    and a file with corrupt chunks without them (``run.skipped``). Raises :class:`RecordingError`
+    for an empty or non-MCAP file.
     """
-    collected, metadata = {}, {}
-    for topic, schema_name, log_time, message in iter_decoded(path, topics, metadata):
+    collected, metadata, skipped = {}, {}, []
+    for topic, schema_name, log_time, message in iter_decoded(path, topics, metadata, skipped):
         entry = collected.setdefault(topic, (schema_name, [], []))
         entry[1].append(log_time)
         entry[2].append(message)
@@ -192,6 +263,7 @@ def read_run(path, topics=None):
     with open(path, 'rb') as stream:
         run.complete = _complete_length(stream)[1]
     run.metadata = metadata
+    run.skipped = skipped
     return run
 
 
@@ -212,22 +284,27 @@ def read_parameters(path):
     return params
 
 
-def step_groups(path, wanted=None):
+def step_groups(path, wanted=None, skipped=None):
     """``(one_shot, groups)`` of a run file: raw messages ``(topic, cdr)`` grouped by log time (= t_k).
 
     ``one_shot``: messages of TRANSIENT_LOCAL topics (the gain), to publish once at start;
     ``groups``: ``[(t_ns, [(topic, cdr), ...]), ...]`` sorted by t_ns, file order within a group.
     ``wanted``: relative or absolute contract topic names to keep (None = all). The recorded
-    ``/clock`` and topics outside the contract are left out. Raises McapError, OSError or
-    ValueError for a file that cannot be read.
+    ``/clock`` and topics outside the contract are left out. Corrupt chunks are skipped into
+    ``skipped``. Raises :class:`RecordingError` for a file that holds nothing to replay (empty,
+    no MCAP, cut short before its first chunk, no panto topic, no message on the wanted ones),
+    McapError or OSError for one that cannot be read.
     """
     keep = None if wanted is None else {resolve_topic_name(t) for t in wanted}
     channels, one_shot, by_time = {}, [], {}
-    for record, _ in iter_records(path):
+    for record, _ in iter_records(path, skipped=skipped):
         if isinstance(record, Channel):
             channels[record.id] = record
         elif isinstance(record, Message):
-            name = channels[record.channel_id].topic
+            channel = channels.get(record.channel_id)
+            if channel is None:
+                continue                   # its channel record was in a skipped chunk
+            name = channel.topic
             if name == topics.CLOCK or (keep is not None and name not in keep):
                 continue
             spec = topics.TOPICS.get(name) or topics.TOPICS.get(name.lstrip('/'))
@@ -237,4 +314,21 @@ def step_groups(path, wanted=None):
                 one_shot.append((spec.name, bytes(record.data)))
             else:
                 by_time.setdefault(record.log_time, []).append((spec.name, bytes(record.data)))
+    if not by_time:
+        raise RecordingError(path, _why_nothing_to_replay(path, channels, keep))
     return one_shot, sorted(by_time.items())
+
+
+def _why_nothing_to_replay(path, channels, keep):
+    contract = [c.topic for c in channels.values()
+                if c.topic != topics.CLOCK and (c.topic in topics.TOPICS or c.topic.lstrip('/') in topics.TOPICS)]
+    if not channels:
+        with open(path, 'rb') as stream:
+            size = stream.seek(0, io.SEEK_END)
+        return f'no channel in its {size} bytes: cut short before its first chunk, or empty'
+    if not contract:
+        foreign = ', '.join(sorted(f'{c.topic} ({c.message_encoding})' for c in channels.values()))
+        return f'no panto topic: not a panto run (its channels: {foreign})'
+    if keep is not None:
+        return f'no message on the topics asked for ({", ".join(sorted(keep))})'
+    return 'no message on its panto topics'

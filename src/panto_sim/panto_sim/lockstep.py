@@ -44,6 +44,7 @@ class LockstepSettings:
     wait_for_recorder: bool = False
     graph_timeout_s: float = 60.0
     startup_settle_s: float = 1.5
+    give_up_after_s: float = 30.0
 
 
 class LockstepScheduler:
@@ -77,6 +78,8 @@ class LockstepScheduler:
         self.error = None
         self.started_wall = None
         self.finished_wall = None
+        self.last_force_wall = None          # lock-step: when any force last arrived (run phase start before)
+        self.last_force_step = None          # ... and the step its stamp names
         waits_for_graph = (s.mode == 'lockstep' and s.wait_for_graph) or s.wait_for_recorder
         self.phase = 'graph' if waits_for_graph else 'settle'
         self.phase_started = clock()
@@ -99,13 +102,20 @@ class LockstepScheduler:
         if self.phase == 'settle':
             if now - self.phase_started >= s.startup_settle_s:
                 self.phase = 'run'
-                self.started_wall = now
+                self.started_wall = self.last_force_wall = now
                 self._publish_initial()
                 self._after_publish()
             return
         if s.mode == 'paced':
             self._paced(now)
-        elif self.awaiting is not None and now - self.wait_started > s.actuator_timeout_s:
+            return
+        if now - self.last_force_wall > s.give_up_after_s:
+            # the per-step fallback alone would step a dead loop every actuator_timeout_s for hours
+            last = 'none yet' if self.last_force_step is None else f'last at step {self.last_force_step}'
+            self.fail(f'no {topics.ACTUATOR_FORCE} for {s.give_up_after_s:g} s ({last}; give_up_after_s): '
+                      'is the controller running?')
+            return
+        if self.awaiting is not None and now - self.wait_started > s.actuator_timeout_s:
             t_s = self.awaiting * s.dt_s
             if s.stop_on_timeout:
                 self._count('actuator_timeouts')
@@ -128,6 +138,9 @@ class LockstepScheduler:
             if self.latest_force[0] is None or t_ns > self.latest_force[0]:
                 self.latest_force = (t_ns, force)
             return
+        if self.phase == 'run' and not self.done:     # any force, even one dropped below: the loop is alive
+            self.last_force_wall = self._clock()
+            self.last_force_step = t_ns // s.dt_ns
         if self.awaiting is None or self.done:
             self._count('late_commands', f'force stamped {t_ns} ns arrived while no step was waiting')
             return

@@ -21,7 +21,9 @@ Lock-step protocol (``mode: lockstep``, the reference mode; m = ``control_period
    (``late_commands`` / ``unexpected_commands``) and dropped; a non-finite force is refused
    (``nonfinite_commands``) and replaced by the fallback 0 N at once.
 4. No answer within ``actuator_timeout_s`` (wall clock): apply 0 N, count ``actuator_timeouts``, log
-   it and go on; or stop with exit status 1 when ``stop_on_timeout``.
+   it and go on; or stop with exit status 1 when ``stop_on_timeout``. No force at all for
+   ``give_up_after_s`` (the loop is dead, e.g. no controller with ``wait_for_graph: false``): stop
+   with one line and exit status 1.
 5. Step the plant m times with the command (through the optional actuator model), publishing every
    step, and wait again. After the last step (the line end, ``distance_m`` or ``duration_s``) the
    node waits for the final answer, prints one JSON line of statistics on stdout and exits 0.
@@ -78,6 +80,9 @@ class PlantParameters(ScenarioParameters):
                                             's', 0.001, 3600.0, read_only=True)
     stop_on_timeout: bool = param_field(False, 'lockstep: stop (exit 1) instead of applying the fallback',
                                         read_only=True)
+    # 30 s: six 5 s fallbacks in a row; a loop that sends nothing for that long is dead, not slow
+    give_up_after_s: float = param_field(30.0, 'lockstep: stop (exit 1) after this wall-clock time without any '
+                                               'actuator force', 's', 0.1, 86400.0, read_only=True)
     actuator_model: str = param_field('none', 'actuator between command and applied force',
                                       choices=('none', 'delay', 'lag'), read_only=True)
     actuator_delay_steps: int = param_field(0, 'actuator_model delay: pure delay in plant steps', '', 0, 100000,
@@ -162,7 +167,7 @@ class PlantNode(Node):
                              actuator_timeout_s=p.actuator_timeout_s, stop_on_timeout=p.stop_on_timeout,
                              real_time_factor=p.real_time_factor, wait_for_graph=p.wait_for_graph,
                              wait_for_recorder=p.wait_for_recorder, graph_timeout_s=p.graph_timeout_s,
-                             startup_settle_s=p.startup_settle_s),
+                             startup_settle_s=p.startup_settle_s, give_up_after_s=p.give_up_after_s),
             clock=time.monotonic, step_plant=self._step_plant, publish_initial=lambda: self._publish(self.outputs),
             count=self.diag.count, report_error=self._report_error, graph_missing=self.graph_missing,
             graph_complete=self._graph_complete)

@@ -9,8 +9,10 @@ Pacing:
 
 * ``rate: 0.0`` (default): as fast as the graph follows. With ``wait_for`` (e.g.
   ``estimator/state``) the next group goes out only when a message stamped >= t_k arrived on that
-  topic (or after ``wait_timeout_s``, counted), so a fresh node downstream processes every step:
-  lock-step. ``wait_after`` names the topic whose groups need that answer (default: every group
+  topic, so a fresh node downstream processes every step:
+  lock-step; no answer within ``wait_timeout_s`` stops the replay with one line and exit status 1
+  (the node downstream is dead: going on would publish the rest into nothing, a warning per
+  step). ``wait_after`` names the topic whose groups need that answer (default: every group
   that holds a replayed message; e.g. ``sensors/displacement`` when the control period is > 1).
 * ``rate: r`` > 0: group t_k is due at wall time t0 + (t_k - t_0) / r (1.0 = the recorded rate).
 
@@ -32,9 +34,10 @@ from panto_msgs_py import topics
 from panto_msgs_py.cdr import encode_clock, leading_stamp_ns
 from panto_msgs_py.errors import PantoInputError
 from panto_msgs_py.param_schema import REQUIRED, param_field
-from panto_msgs_py.recording import step_groups
+from panto_msgs_py.recording import RecordingError, step_groups
 from panto_msgs_py.ros_node import declare_node_parameters, run_node
 from panto_msgs_py.ros_topics import msg_class, qos_profile
+from panto_msgs_py.scenario_params import EXIT_FAILURE
 
 
 @dataclasses.dataclass(frozen=True)
@@ -50,7 +53,8 @@ class ReplayParameters:
                                     'empty = do not wait', read_only=True)
     wait_after: str = param_field('', 'only steps holding this topic wait for wait_for; empty = every step',
                                   read_only=True)
-    wait_timeout_s: float = param_field(2.0, 'wall-clock wait for wait_for before going on (counted)', 's', 0.001,
+    # 10 s: far above any stall of a busy 2-core machine (the plant's 5 s), short enough to wait for
+    wait_timeout_s: float = param_field(10.0, 'wall-clock wait for wait_for; then stop (exit 1)', 's', 0.001,
                                         3600.0, read_only=True)
     start_timeout_s: float = param_field(10.0, 'wall-clock wait for subscribers before the first step', 's', 0.0,
                                          3600.0, read_only=True)
@@ -58,10 +62,15 @@ class ReplayParameters:
                                   60.0, read_only=True)
 
 
-def load_groups(path, wanted):
-    """:func:`panto_msgs_py.recording.step_groups` of the ``input`` file; one line if it cannot be read."""
+def load_groups(path, wanted, skipped=None):
+    """:func:`panto_msgs_py.recording.step_groups` of the ``input`` file; one line if it holds nothing to replay.
+
+    Corrupt chunks are skipped into ``skipped`` (the node warns about each, once).
+    """
     try:
-        return step_groups(path, wanted)
+        return step_groups(path, wanted, skipped)
+    except RecordingError as error:
+        raise PantoInputError(f'input={path}: {error.reason}') from None
     except (McapError, OSError, ValueError) as error:
         raise PantoInputError(f'input={path}: cannot read ({" ".join(str(error).split())})') from None
 
@@ -77,7 +86,10 @@ class ReplayNode(Node):
         for name in list(p.topics) + [n for n in (p.wait_for, p.wait_after) if n]:
             if name not in topics.TOPICS and name.lstrip('/') not in topics.TOPICS:
                 raise PantoInputError(f'{name!r} is not a panto topic; known: {", ".join(topics.TOPICS)}')
-        self.one_shot, self.groups = load_groups(p.input, list(p.topics) or None)
+        self.skipped = []
+        self.one_shot, self.groups = load_groups(p.input, list(p.topics) or None, self.skipped)
+        for part in self.skipped:
+            self.get_logger().warning(f'{part}: replaying the rest')
         names = {name for name, _ in self.one_shot} | {name for _, group in self.groups for name, _ in group}
         self._pubs = {}
         for name in sorted(names) + ([topics.CLOCK] if p.clock else []):
@@ -150,9 +162,12 @@ class ReplayNode(Node):
                 self.awaiting_ns = None
             elif time.monotonic() - self.phase_since > p.wait_timeout_s:
                 self.wait_timeouts += 1
-                self.get_logger().warning(f'no {self.wait_for} stamped >= {self.awaiting_ns} ns within '
-                                          f'{p.wait_timeout_s:g} s: going on (#{self.wait_timeouts})')
-                self.awaiting_ns = None
+                print(f'replay: error: no {self.wait_for} stamped >= {self.awaiting_ns} ns within '
+                      f'wait_timeout_s={p.wait_timeout_s:g} s (step {self.index}/{len(self.groups)}): '
+                      f'is the node publishing {self.wait_for} running?', file=sys.stderr, flush=True)
+                self.exit_code = EXIT_FAILURE
+                self.done = True
+                return 0.0
             else:
                 return 0.001
         if self.index >= len(self.groups):
@@ -182,7 +197,8 @@ class ReplayNode(Node):
 
     def summary(self):
         return {'steps': self.index, 'messages': self.published, 'wait_timeouts': self.wait_timeouts,
-                'input': self.params.input}
+                'input': self.params.input, 'exit_code': self.exit_code,
+                'skipped': [dataclasses.asdict(part) for part in self.skipped]}
 
     def finish(self):
         print(json.dumps(self.summary()), flush=True)

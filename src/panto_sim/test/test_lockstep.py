@@ -204,3 +204,49 @@ def test_paced_steps_on_the_wall_clock_with_the_latest_force_and_counts_late_ins
     h.scheduler.tick()
     assert h.commands == [0.0] * 4 + [3.0] * 6 and h.counts['late_commands'] == 4   # instants 6 and 8 late
     assert h.scheduler.done and h.scheduler.step == 10
+
+
+def test_no_force_at_all_for_give_up_after_s_ends_the_run_after_the_fallbacks():
+    # a dead loop (no controller): 0 N fallbacks every actuator_timeout_s, then one line and the end
+    h = Harness(control_period_steps=1, last_step=1000, actuator_timeout_s=5.0, give_up_after_s=30.0)
+    h.start()
+    for _ in range(6):                                # 6 x 5.25 s = 31.5 s: the 6th tick is past 30 s
+        h.now += 5.25
+        h.scheduler.tick()
+    assert h.scheduler.fallback_steps == [0, 1, 2, 3, 4] and h.commands == [0.0] * 5
+    assert h.scheduler.done and h.errors == [
+        'no controller/actuator_force for 30 s (none yet; give_up_after_s): is the controller running?']
+    assert h.scheduler.error == h.errors[0]
+
+
+def test_give_up_counts_from_the_last_force_of_any_stamp():
+    h = Harness(control_period_steps=1, last_step=1000, actuator_timeout_s=100.0, give_up_after_s=10.0)
+    h.start()
+    h.answer(0, 1.0)
+    h.answer(1, 2.0)                                  # the loop ran two steps
+    h.now += 8.0
+    h.answer(7, 3.0)                                  # an unexpected stamp, dropped: still a sign of life
+    assert h.counts['unexpected_commands'] == 1
+    h.now += 10.0
+    h.scheduler.tick()                                # exactly 10 s since the last force: not yet
+    assert not h.scheduler.done
+    h.now += 0.25
+    h.scheduler.tick()
+    assert h.errors == ['no controller/actuator_force for 10 s (last at step 7; give_up_after_s): '
+                        'is the controller running?']
+    assert h.commands == [1.0, 2.0]
+
+
+def test_the_graph_phase_and_the_settle_time_do_not_count_towards_give_up():
+    h = Harness(wait_for_graph=True, graph_timeout_s=100.0, give_up_after_s=2.0, startup_settle_s=1.0,
+                graph_missing=lambda: h.missing)
+    h.missing = 'publisher on x (0/1)'
+    h.now += 50.0
+    h.scheduler.tick()
+    h.missing = None
+    h.scheduler.tick()                                # graph complete: settle
+    h.start()                                         # step 0 published, its force awaited
+    assert h.scheduler.phase == 'run' and not h.scheduler.done
+    h.now += 2.25
+    h.scheduler.tick()
+    assert h.scheduler.done and h.errors[0].startswith('no controller/actuator_force for 2 s (none yet')
