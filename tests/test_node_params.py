@@ -143,8 +143,10 @@ from panto_sim.sensor_node import SensorNode                   # noqa: E402
 
 def test_rcl_value_types_as_rcl_does():
     # rcl_yaml_param_parser: YAML 1.1 bool spellings, strtoll base 0, strtod (1e5 is a float), quotes = string
-    assert [rcl_value(t) for t in ('abc', '3.5', '12', '1e5', 'yes', 'Off', '0x10', "'12'", '.inf')] == [
-        'abc', 3.5, 12, 1e5, True, False, 16, '12', float('inf')]
+    assert [rcl_value(t) for t in ('abc', '3.5', '12', '1e5', 'yes', 'Off', '0x10', '010', "'12'", '1_0')] == [
+        'abc', 3.5, 12, 1e5, True, False, 16, 8, '12', '1_0']
+    assert [rcl_value(t) for t in ('.inf', 'inf', '1e400', str(2 ** 63))] == ['.inf', float('inf'), '1e400',
+                                                                             float(2 ** 63)]
     assert rcl_value('[1.0, 2e3, 3]') == [1.0, 2000.0, 3]
 
 
@@ -172,6 +174,16 @@ def test_misspelled_node_block_is_refused_with_did_you_mean(block, meant, tmp_pa
     assert status == 2
     assert err == (f"sensors: error: unknown node '{block}' in {user}: the panto nodes are plant, sensors, "
                    f"estimator, controller, recorder, replay; did you mean '{meant}'?")
+
+
+def test_plain_p_that_the_nodes_own_block_beats_is_refused(capsys):
+    # rcl applies the plant: block of sil.yaml (mode: lockstep) after a plain -p: paced would be ignored
+    status = run_node(PlantNode, ['panto-plant', '--ros-args', '--params-file', str(SIL), '-p', 'mode:=paced'],
+                      prog='plant')
+    assert status == 2
+    assert capsys.readouterr().err.strip() == (
+        "plant: error: -p mode:=paced does not reach plant: its own block in a params file sets mode='lockstep', "
+        "which rcl applies after -p; write -p plant:mode:=paced")
 
 
 def test_misspelled_node_in_a_p_override_is_refused(capsys):

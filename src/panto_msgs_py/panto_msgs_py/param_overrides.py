@@ -15,6 +15,7 @@ overrides of an argv (``--params-file`` blocks with their node patterns, ``-p``)
 Pure Python: the node passes its argv, its name and its schema (panto_msgs_py.ros_node).
 """
 import difflib
+import math
 import re
 
 import yaml
@@ -135,32 +136,34 @@ def check_command_line_overrides(argv, fully_qualified_name, declared, wildcard_
 # rcl_yaml_param_parser's plain-scalar booleans (parse.c, get_value): YAML 1.1 spellings.
 _RCL_TRUE = frozenset({'Y', 'y', 'yes', 'Yes', 'YES', 'true', 'True', 'TRUE', 'on', 'On', 'ON'})
 _RCL_FALSE = frozenset({'N', 'n', 'no', 'No', 'NO', 'false', 'False', 'FALSE', 'off', 'Off', 'OFF'})
-_RCL_SPECIAL_FLOATS = {'.nan': float('nan'), '.NaN': float('nan'), '.NAN': float('nan'),
-                       '.inf': float('inf'), '.Inf': float('inf'), '.INF': float('inf'),
-                       '+.inf': float('inf'), '+.Inf': float('inf'), '+.INF': float('inf'),
-                       '-.inf': float('-inf'), '-.Inf': float('-inf'), '-.INF': float('-inf')}
+_INT64 = (-2 ** 63, 2 ** 63 - 1)
 
 
 def _rcl_scalar(text):
-    """A plain YAML scalar typed as rcl types it: bool spelling, then a whole integer (strtoll
-    base 0, so ``0x10`` is 16), then a whole float (strtod: ``1e5`` is a float), else a string."""
+    """A plain YAML scalar typed as rcl's get_value types it: a bool spelling, then a whole
+    ``strtol(text, &end, 0)`` (``0x10`` is 16, ``010`` octal 8), then a whole ``strtod`` (``1e5``
+    is a float; ``.inf`` is not, and an overflow is not), else a string."""
     if text in _RCL_TRUE:
         return True
     if text in _RCL_FALSE:
         return False
-    stripped = text.strip()
+    if '_' in text or text != text.strip():      # Python's int()/float() accept these, strtol/strtod do not
+        return text
+    number = None
     try:
-        return int(stripped, 0)
+        number = int(text, 0)
     except ValueError:
-        pass
-    if re.fullmatch(r'[+-]?0[0-7]+', stripped):      # strtoll base 0: a leading 0 is octal
-        return int(stripped, 8)
-    if stripped in _RCL_SPECIAL_FLOATS:
-        return _RCL_SPECIAL_FLOATS[stripped]
+        if re.fullmatch(r'[+-]?0[0-7]+', text):   # strtol base 0: a leading 0 is octal
+            number = int(text, 8)
+    if number is not None and _INT64[0] <= number <= _INT64[1]:
+        return number
     try:
-        return float(stripped)
+        value = float(text)
     except ValueError:
         return text
+    if math.isinf(value) and not re.fullmatch(r'[+-]?inf(inity)?', text, re.IGNORECASE):
+        return text                               # strtod overflow: ERANGE, rcl keeps the string
+    return value
 
 
 def rcl_value(text):
@@ -204,7 +207,7 @@ def _command_line_values(argv):
     return found
 
 
-def check_command_line_values(argv, fully_qualified_name, specs):
+def check_command_line_values(argv, fully_qualified_name, specs, held=None):
     """Type and range check every ``-p`` value of ``argv`` that applies to this node, as rcl reads it.
 
     rcl drops a ``-p`` value whose type differs from the params file's value of the same key
@@ -212,11 +215,28 @@ def check_command_line_values(argv, fully_qualified_name, specs):
     says nothing about what was asked: the asked value is checked here, against ``specs``
     (the node's :func:`~panto_msgs_py.param_schema.parameter_specs`). Raises one
     :class:`PantoInputError` line, the same line the node prints without a params file.
+
+    ``held`` (``{name: value}``, what rclpy holds for the node) adds the other silent drop: a
+    plain ``-p name:=v`` of the right type loses to the node's own block of a params file (rcl
+    applies ``/**`` first, the node's name after), so the last ``-p`` for a name must be what
+    the node holds.
     """
     by_name = {spec.name: spec for spec in specs}
-    for _, pattern, name, value in _command_line_values(argv):
+    last = {}
+    for where, pattern, name, value in _command_line_values(argv):
         if name in by_name and node_pattern_matches(pattern, fully_qualified_name):
             check_value(by_name[name], value)
+            last[name] = (where, pattern, value)
+    node = fully_qualified_name.rstrip('/').rsplit('/', 1)[-1]
+    for name, (where, pattern, value) in last.items():
+        if held is None or name not in held:
+            continue
+        holding = list(held[name]) if isinstance(held[name], (list, tuple)) or hasattr(held[name], 'tolist') \
+            else held[name]
+        if holding != value and pattern == '/**':
+            raise PantoInputError(f'{where} does not reach {node}: its own block in a params file sets '
+                                  f'{name}={holding!r}, which rcl applies after -p; write '
+                                  f'-p {node}:{where.partition(" ")[2]}')
 
 
 def check_node_names(argv, fully_qualified_name, node_names=NODE_NAMES):

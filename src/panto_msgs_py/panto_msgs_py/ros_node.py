@@ -40,6 +40,7 @@ from panto_msgs_py.errors import EXIT_BAD_INPUT, PantoInputError
 from panto_msgs_py.param_overrides import check_command_line_overrides, check_command_line_values, check_node_names
 from panto_msgs_py.param_schema import parameter_specs
 from panto_msgs_py.profiling import CallbackTimer, start_profile, stop_profile
+from panto_msgs_py.ros_clock import parameter_overrides
 from panto_msgs_py.ros_params import declare_from_dataclass
 
 
@@ -114,7 +115,8 @@ def declare_node_parameters(node, cls, argv=None):
     """
     if argv is not None:
         check_node_names(argv, node.get_fully_qualified_name())
-        check_command_line_values(argv, node.get_fully_qualified_name(), parameter_specs(cls))
+        held = {name: parameter.value for name, parameter in parameter_overrides(node).items()}
+        check_command_line_values(argv, node.get_fully_qualified_name(), parameter_specs(cls), held)
     params = declare_from_dataclass(node, cls)
     if argv is not None:
         refuse_unknown_overrides(node, argv)
