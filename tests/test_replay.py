@@ -254,6 +254,20 @@ def test_a_corrupt_chunk_is_skipped_and_named_by_its_offset(small_run, tmp_path,
     assert kept.sum() == sound[T.CONTACT_FORCE]['count'] - len(lost_force)
     np.testing.assert_array_equal(damaged[T.CONTACT_FORCE]['z'], sound[T.CONTACT_FORCE]['z'][kept])
 
+    # the first chunk holds every channel record: the summary section's copies keep the rest readable
+    offset0, length0 = chunks[0]
+    data = bytearray(small_run.read_bytes())
+    data[offset0 + length0 // 2] ^= 0x10
+    first_corrupt = tmp_path / 'first_chunk_corrupt.mcap'
+    first_corrupt.write_bytes(bytes(data))
+    without_first = read_run(first_corrupt)
+    assert [s.offset for s in without_first.skipped] == [offset0]
+    first = [type(r).__name__ for r in breakup_chunk([r for r in records if isinstance(r, Chunk)][0])]
+    assert 'Channel' in first                                  # without the summary, every message would be lost
+    assert sum(without_first[t]['count'] for t in without_first) == (
+        sum(sound[t]['count'] for t in sound) - first.count('Message'))
+    assert without_first[T.CONTACT_FORCE]['count'] > 0
+
     status, lines, out, err = _replay_main(capfd, corrupt)      # the replay goes on with the rest
     assert status == 0 and lines == [] and 'Traceback' not in err
     assert f'skipped {_RECORD.size + length} bytes at byte offset {offset}' in err

@@ -139,6 +139,41 @@ def iter_records(path, emit_chunks=False, skipped=None):
                 return
 
 
+_FOOTER = struct.Struct('<BQQQI')      # opcode, length, summary_start, summary_offset_start, summary_crc
+
+
+def summary_definitions(path):
+    """``(schemas, channels)`` by id from the summary section of a complete file, else empty dicts.
+
+    The summary repeats every Schema and Channel record (MCAP spec, Summary Section), so messages
+    after a corrupt chunk that held their channel's definition can still be read.
+    """
+    schemas, channels = {}, {}
+    with open(path, 'rb') as stream:
+        size = stream.seek(0, io.SEEK_END)
+        if size < _MAGIC_SIZE + _FOOTER.size + _MAGIC_SIZE:
+            return schemas, channels
+        stream.seek(size - _MAGIC_SIZE - _FOOTER.size)
+        opcode, length, summary_start, _, _ = _FOOTER.unpack(stream.read(_FOOTER.size))
+        if opcode != Opcode.FOOTER or not _MAGIC_SIZE <= summary_start < size - _MAGIC_SIZE - _FOOTER.size:
+            return schemas, channels
+        position, end = summary_start, size - _MAGIC_SIZE - _FOOTER.size
+        while position + _RECORD_HEADER.size <= end:
+            stream.seek(position)
+            opcode, length = _RECORD_HEADER.unpack(stream.read(_RECORD_HEADER.size))
+            if opcode in (Opcode.SCHEMA, Opcode.CHANNEL):
+                try:
+                    record = _record_at(opcode, length, stream.read(length))
+                except Exception:          # noqa: BLE001 (a corrupt summary: the chunks' own records remain)
+                    record = None
+                if isinstance(record, Schema):
+                    schemas[record.id] = record
+                elif isinstance(record, Channel):
+                    channels[record.id] = record
+            position += _RECORD_HEADER.size + length
+    return schemas, channels
+
+
 def iter_decoded(path, topics=None, metadata=None, skipped=None):
     """Yield ``(topic, schema_name, log_time_ns, decoded_message)`` in file order.
 
@@ -149,7 +184,7 @@ def iter_decoded(path, topics=None, metadata=None, skipped=None):
     """
     wanted = None if topics is None else {resolve_topic_name(t) for t in topics}
     factory = DecoderFactory()
-    schemas, channels, decoders = {}, {}, {}
+    (schemas, channels), decoders = summary_definitions(path), {}
     for record, _ in iter_records(path, skipped=skipped):
         if isinstance(record, Message):
             channel = channels.get(record.channel_id)
@@ -296,7 +331,7 @@ def step_groups(path, wanted=None, skipped=None):
     McapError or OSError for one that cannot be read.
     """
     keep = None if wanted is None else {resolve_topic_name(t) for t in wanted}
-    channels, one_shot, by_time = {}, [], {}
+    (_, channels), one_shot, by_time = summary_definitions(path), [], {}
     for record, _ in iter_records(path, skipped=skipped):
         if isinstance(record, Channel):
             channels[record.id] = record
