@@ -12,19 +12,35 @@
   Context for launch-free tests and in-process graphs, as rclpy's own tests do: created, init,
   then shut down *and* destroyed (``Context.destroy``), so its rcl handle does not outlive it.
 * :func:`make_executor`, :func:`spin_until`, :func:`say`.
+
+Signals: a SIGINT or SIGTERM at any moment of :func:`run_node` ends the node quietly: no
+traceback, at most the node's own one-line summary, exit status 128 + signal number (130, 143)
+unless the node set its own non-zero ``exit_code``. :class:`_StopSignals` records the signal
+under rclpy's handlers (which chain to it after shutting the context down) and raises
+KeyboardInterrupt only while the node is being built (a long pure-Python set-up would otherwise
+run to its end); while spinning, the shut-down context ends the loop; ``finish()`` runs with
+rclpy's handlers off and nothing raised, so a signal then cannot turn the summary into a
+traceback or a rosout error. A node built
+while the context is shut down fails with ``RCLError: ... context is invalid``: after a signal
+that is the stop, not an error.
 """
 import contextlib
 import os
+import signal
 import sys
+import threading
 import time
 
 import rclpy
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.experimental import EventsExecutor
+from rclpy.signals import uninstall_signal_handlers
 
 from panto_msgs_py.errors import EXIT_BAD_INPUT, PantoInputError
-from panto_msgs_py.param_overrides import check_command_line_overrides
+from panto_msgs_py.param_overrides import check_command_line_overrides, check_command_line_values, check_node_names
+from panto_msgs_py.param_schema import parameter_specs
 from panto_msgs_py.profiling import CallbackTimer, start_profile, stop_profile
+from panto_msgs_py.ros_clock import parameter_overrides
 from panto_msgs_py.ros_params import declare_from_dataclass
 
 
@@ -90,14 +106,55 @@ def refuse_unknown_overrides(node, argv):
 
 
 def declare_node_parameters(node, cls, argv=None):
-    """``declare_from_dataclass(node, cls)``, then (with an ``argv``) the unknown-override check.
+    """``declare_from_dataclass(node, cls)``, with an ``argv`` the checks of what rcl would drop:
 
-    Both run before the node builds anything expensive, so a refused parameter costs no start-up.
+    before declaring, a block or ``-p`` naming a node that does not exist and a ``-p`` value of the
+    wrong type (rcl drops it silently when a params file sets the same key); after, an override
+    this node does not declare. All run before the node builds anything expensive, so a refused
+    parameter costs no start-up.
     """
+    if argv is not None:
+        check_node_names(argv, node.get_fully_qualified_name())
+        held = {name: parameter.value for name, parameter in parameter_overrides(node).items()}
+        check_command_line_values(argv, node.get_fully_qualified_name(), parameter_specs(cls), held)
     params = declare_from_dataclass(node, cls)
     if argv is not None:
         refuse_unknown_overrides(node, argv)
     return params
+
+
+class _StopSignals:
+    """SIGINT / SIGTERM recorded (``received``); KeyboardInterrupt raised only while ``interruptible``.
+
+    Installed before ``rclpy.init`` so rclpy's handlers, installed on top, chain to it. Only in
+    the main thread (``signal.signal`` refuses elsewhere, e.g. a node run from a test's thread).
+    """
+
+    SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+    def __init__(self):
+        self.received = None
+        self.interruptible = True
+        self._previous = {}
+        if threading.current_thread() is threading.main_thread():
+            self._previous = {signum: signal.signal(signum, self._on_signal) for signum in self.SIGNALS}
+
+    def _on_signal(self, signum, frame):
+        if self.received is None:
+            self.received = signum
+        if self.interruptible:
+            self.interruptible = False    # once: the clean-up that follows must not be interrupted
+            raise KeyboardInterrupt
+
+    def status(self, own_status):
+        """The node's own non-zero status, else 128 + the signal (the shell's convention), else 0."""
+        if own_status or self.received is None:
+            return own_status
+        return 128 + int(self.received)
+
+    def restore(self):
+        for signum, handler in self._previous.items():
+            signal.signal(signum, handler)
 
 
 def run_node(node_class, args=None, prog=None, drive=None):
@@ -109,9 +166,23 @@ def run_node(node_class, args=None, prog=None, drive=None):
     """
     prog = prog or os.path.basename(sys.argv[0] or node_class.__name__)
     argv = list(sys.argv if args is None else args)
+    stop = _StopSignals()
+    try:
+        return _run_node(node_class, argv, prog, drive, stop)
+    except KeyboardInterrupt:        # a signal before rclpy.init finished: nothing to clean up
+        return stop.status(0)
+    finally:
+        stop.restore()
+
+
+def _run_node(node_class, argv, prog, drive, stop):
     try:
         rclpy.init(args=argv)
+    except KeyboardInterrupt:
+        raise
     except Exception as error:      # malformed --ros-args: rcl's message, one line
+        if stop.received is not None:
+            return stop.status(0)
         print(f'{prog}: error: {" ".join(str(error).split())}', file=sys.stderr)
         return EXIT_BAD_INPUT
     node = profiler = None
@@ -123,8 +194,17 @@ def run_node(node_class, args=None, prog=None, drive=None):
         try:
             node = node_class(argv=argv)
         except PantoInputError as error:
+            if stop.received is not None:      # stopped while refusing: the stop is the news
+                return stop.status(0)
             print(f'{prog}: error: {error}', file=sys.stderr)
             return EXIT_BAD_INPUT
+        except KeyboardInterrupt:
+            return stop.status(0)
+        except Exception:
+            if stop.received is not None or not rclpy.ok():   # RCLError: the context was shut down by a signal
+                return stop.status(0) or 128 + signal.SIGINT
+            raise
+        stop.interruptible = False
         executor = make_executor(os.environ.get('PANTO_EXECUTOR', 'events'), rclpy.get_default_context())
         executor.add_node(node)
         profiler = start_profile()
@@ -135,18 +215,31 @@ def run_node(node_class, args=None, prog=None, drive=None):
                 executor.spin_once(timeout_sec=0.05)
             else:
                 drive(executor, node)
-        status = getattr(node, 'exit_code', 0)
+        status = stop.status(getattr(node, 'exit_code', 0))
     except (KeyboardInterrupt, ExternalShutdownException):
-        status = getattr(node, 'exit_code', 0) if node is not None else 0
+        status = stop.status(getattr(node, 'exit_code', 0) if node is not None else 0)
+    except Exception:
+        if stop.received is None and rclpy.ok():
+            raise
+        # a callback on the context a signal shut down (publishing on a dead context): the stop
+        status = stop.status(getattr(node, 'exit_code', 0) if node is not None else 0)
     finally:
+        stop.interruptible = False
         stop_profile(profiler, prog)
         if timing is not None and hasattr(timing, '_started'):
             timing.report(prog)
         if node is not None:
+            # rclpy's handlers off: a signal now is only recorded, so it cannot shut the context down
+            # under the summary ("Failed to publish log message to rosout: ... context is invalid")
+            uninstall_signal_handlers()
             try:
                 node.finish()
             except Exception as error:   # a summary must never turn a clean stop into a traceback
-                print(f'{prog}: error while finishing: {error}', file=sys.stderr)
-            node.destroy_node()
+                if stop.received is None:
+                    print(f'{prog}: error while finishing: {error}', file=sys.stderr)
+            try:
+                node.destroy_node()
+            except Exception:            # noqa: BLE001 (a context shut down under it: nothing left to free)
+                pass
         rclpy.try_shutdown()
-    return status
+    return stop.status(status)
