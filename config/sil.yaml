@@ -26,6 +26,7 @@ plant:
     distance_m: 0.0
     duration_s: 0.0
     actuator_timeout_s: 5.0
+    give_up_after_s: 30.0
     stop_on_timeout: false
     actuator_model: none
     actuator_delay_steps: 0

@@ -89,3 +89,44 @@ def test_report_compares_only_active_runs_against_the_passive_one(offline_runs, 
                  '--out-dir', tmp_path, '--name', 'three')
     comparison = json.loads(three.stdout)['comparisons'][0]
     assert comparison['passive'] == 'other_line' and comparison['note'].startswith('different scenarios: line (stiff')
+
+
+def test_report_names_foreign_channels_and_skipped_chunks(offline_runs, tool, tmp_path):
+    from mcap.reader import make_reader
+    from mcap.writer import Writer
+    source = offline_runs.active_path
+    with open(source, 'rb') as stream:
+        reader = make_reader(stream)
+        summary = reader.get_summary()
+        chunk = sorted(summary.chunk_indexes, key=lambda index: index.chunk_start_offset)[1]
+        # another tool's JSON channel in the same file: a valid recording, read without it
+        foreign = tmp_path / 'foreign.mcap'
+        with open(foreign, 'wb') as out:
+            writer = Writer(out)
+            writer.start(profile='ros2', library='test')
+            schemas = {s.id: writer.register_schema(s.name, s.encoding, s.data) for s in summary.schemas.values()}
+            channels = {c.id: writer.register_channel(c.topic, c.message_encoding, schemas[c.schema_id], c.metadata)
+                        for c in summary.channels.values()}
+            pose = writer.register_channel('/robot/pose', 'json', writer.register_schema('pose', 'jsonschema', b'{}'))
+            writer.add_message(pose, 0, b'{"x": 1}', 0)
+            for _, channel, message in reader.iter_messages():
+                writer.add_message(channels[channel.id], message.log_time, message.data, message.publish_time)
+            for record in reader.iter_metadata():
+                writer.add_metadata(record.name, record.metadata)
+            writer.finish()
+    completed = tool('panto', 'report', foreign, '--json', '--no-figures', '--out-dir', tmp_path)
+    assert completed.returncode == 0, completed.stderr
+    data = json.loads(completed.stdout)
+    assert data['runs'][0]['ignored_channels'] == ['/robot/pose (json)']
+    assert data['runs'][0]['statistics']['std_N'] == offline_runs.active.statistics()['std_N']
+    # one flipped bit inside the second chunk's compressed data: the rest is read, the chunk named
+    damaged = tmp_path / 'damaged.mcap'
+    data_bytes = bytearray(source.read_bytes())
+    data_bytes[chunk.chunk_start_offset + chunk.chunk_length // 2] ^= 0x04
+    damaged.write_bytes(bytes(data_bytes))
+    completed = tool('panto', 'report', damaged, '--json', '--no-figures', '--out-dir', tmp_path, '--name', 'damaged')
+    assert completed.returncode == 0, completed.stderr
+    entry = json.loads(completed.stdout)['runs'][0]
+    [skipped] = entry['skipped_chunks']
+    assert skipped.startswith(f'{damaged}: skipped {chunk.chunk_length} bytes at byte offset {chunk.chunk_start_offset}')
+    assert 0 < entry['steps'] < offline_runs.active.steps

@@ -174,13 +174,15 @@ def summary_definitions(path):
     return schemas, channels
 
 
-def iter_decoded(path, topics=None, metadata=None, skipped=None):
+def iter_decoded(path, topics=None, metadata=None, skipped=None, foreign=None):
     """Yield ``(topic, schema_name, log_time_ns, decoded_message)`` in file order.
 
     ``topics`` filters by name (relative names resolve under ``/``); metadata records met on the
     way are put into the ``metadata`` dict when one is given. Decoding uses mcap_ros2. Corrupt
     chunks are skipped into ``skipped`` (:func:`iter_records`), and so are the messages of a
-    channel whose definition was in one.
+    channel whose definition was in one. A channel that is not ROS 2 (``json``, ``protobuf``, ...:
+    another tool's data in the same file) is not decoded; its ``topic (encoding)`` is added to the
+    ``foreign`` set when one is given.
     """
     wanted = None if topics is None else {resolve_topic_name(t) for t in topics}
     factory = DecoderFactory()
@@ -196,7 +198,10 @@ def iter_decoded(path, topics=None, metadata=None, skipped=None):
             if decoder is None:
                 decoder = factory.decoder_for(channel.message_encoding, schemas.get(channel.schema_id))
                 if decoder is None:
-                    raise McapError(f'{path}: cannot decode {channel.topic} ({channel.message_encoding})')
+                    if foreign is None:
+                        raise McapError(f'{path}: cannot decode {channel.topic} ({channel.message_encoding})')
+                    foreign.add(f'{channel.topic} ({channel.message_encoding})')
+                    continue
                 decoders[channel.id] = decoder
             yield channel.topic, schemas[channel.schema_id].name, record.log_time, decoder(record.data)
         elif isinstance(record, Channel):
@@ -218,6 +223,7 @@ class RunData(dict):
     complete = True
     metadata = None
     skipped = ()
+    foreign = ()         # 'topic (encoding)' of the channels that are not ROS 2 (not read)
 
     def __missing__(self, key):
         if isinstance(key, str) and not key.startswith('/') and '/' + key in self:
@@ -285,11 +291,12 @@ def read_run(path, topics=None):
     the gain layout, ``K, gamma``; DiagnosticArray ``messages, counts``; anything else
     ``messages``. ``t_ns`` is the header stamp (the clock value for /clock, else log time).
     Reads files cut short by a kill up to their last complete chunk (``run.complete`` False),
-    and a file with corrupt chunks without them (``run.skipped``). Raises :class:`RecordingError`
+    a file with corrupt chunks without them (``run.skipped``), and one with another tool's
+    non-ROS channels without those (``run.foreign`` names them). Raises :class:`RecordingError`
     for an empty or non-MCAP file.
     """
-    collected, metadata, skipped = {}, {}, []
-    for topic, schema_name, log_time, message in iter_decoded(path, topics, metadata, skipped):
+    collected, metadata, skipped, foreign = {}, {}, [], set()
+    for topic, schema_name, log_time, message in iter_decoded(path, topics, metadata, skipped, foreign):
         entry = collected.setdefault(topic, (schema_name, [], []))
         entry[1].append(log_time)
         entry[2].append(message)
@@ -299,6 +306,7 @@ def read_run(path, topics=None):
         run.complete = _complete_length(stream)[1]
     run.metadata = metadata
     run.skipped = skipped
+    run.foreign = sorted(foreign)
     return run
 
 

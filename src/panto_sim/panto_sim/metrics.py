@@ -24,7 +24,6 @@ support inside the section over the whole run.
 import math
 
 import numpy as np
-import scipy.signal
 
 from panto_msgs_py.errors import PantoInputError, require_range
 
@@ -92,6 +91,7 @@ def _window_mask(position_m, window, what='the analysis section'):
 
 def lowpass(signal, sample_rate_hz, cutoff_hz=FORCE_BAND_HZ, order=4):
     """Zero-phase Butterworth low-pass (the standard's 0-20 Hz band)."""
+    import scipy.signal          # lazy: ~1 s of import that a node's start-up (and its signal window) must not pay
     if cutoff_hz >= 0.5 * sample_rate_hz:
         return np.asarray(signal, dtype=float).copy()
     sos = scipy.signal.butter(order, cutoff_hz, fs=sample_rate_hz, output='sos')
@@ -183,6 +183,7 @@ def long_window_mean(position_m, contact_force_N, span_m):
 
 def control_force_spectrum(commanded_force_N, position_m, span_m, dt_s):
     """Welch PSD (4 s Hann segments, mean removed) of the commanded force over the long window: (f, psd)."""
+    import scipy.signal          # lazy: see lowpass
     force = np.asarray(commanded_force_N, dtype=float)[inside(position_m, long_window(position_m, span_m))]
     segment = min(len(force), int(round(SPECTRUM_SEGMENT_S / dt_s)))
     if segment < 16:

@@ -268,6 +268,8 @@ def analyse(run):
     status = run.status
     return {
         'path': run.path, 'name': run.name, 'complete': run.complete, 'status': status,
+        'skipped_chunks': [str(chunk) for chunk in run.data.skipped],
+        'ignored_channels': list(run.data.foreign),
         'role': 'passive' if run.is_passive else 'active',
         'mode': meta.get('mode'), 'line': meta.get('line'), 'pantograph': meta.get('pantograph'),
         'speed_kmh': _meta_float(meta, 'speed_kmh'), 'seed': meta.get('seed'),
@@ -308,9 +310,12 @@ def build_report(paths):
     entries = [analyse(run) for run in runs]
     comparisons, notes = [], []
     complete = [i for i, e in enumerate(entries) if e['statistics'] is not None]
-    for i in range(len(entries)):
+    for i, entry in enumerate(entries):
         if i not in complete:
-            notes.append(f'{entries[i]["name"]}: {entries[i]["status"]}; no statistics from it')
+            notes.append(f'{entry["name"]}: {entry["status"]}; no statistics from it')
+        notes += [f'{entry["name"]}: {chunk}; the report reads what remains' for chunk in entry['skipped_chunks']]
+        if entry['ignored_channels']:
+            notes.append(f'{entry["name"]}: ignored channels that are not ROS 2: {", ".join(entry["ignored_channels"])}')
     reference = next((i for i in complete if entries[i]['role'] == 'passive'), None)
     if reference is not None:
         for i in complete:
