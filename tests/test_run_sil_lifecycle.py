@@ -11,6 +11,7 @@ import time
 import pytest
 from mcap.reader import make_reader
 
+from panto_msgs_py.ros_topics import msg_class, qos_profile
 from panto_testing import REPO, free_domain
 
 SCRIPT = REPO / 'scripts' / 'run_sil.sh'
@@ -88,7 +89,7 @@ def _wait_for_steps(domain, steps, process, timeout=90):
     received = []
     try:
         node = rclpy.create_node('lifecycle_watch', context=context)
-        node.create_subscription(spec.msg_class(), topics.PANTOGRAPH_STATE, received.append, spec.qos_profile())
+        node.create_subscription(msg_class(spec), topics.PANTOGRAPH_STATE, received.append, qos_profile(spec))
         executor = SingleThreadedExecutor(context=context)
         executor.add_node(node)
         deadline = time.monotonic() + timeout
@@ -211,7 +212,7 @@ def test_graph_probe_sees_a_real_publisher_and_names_it():
     rclpy.init(context=context, domain_id=domain)
     try:
         node = rclpy.create_node('someone_else', context=context)
-        node.create_publisher(spec.msg_class(), topics.ACTUATOR_FORCE, spec.qos_profile())
+        node.create_publisher(msg_class(spec), topics.ACTUATOR_FORCE, qos_profile(spec))
         probe = subprocess.run([sys.executable, '-m', 'panto_msgs_py.ros_graph_probe', '--topics',
                                 'plant/pantograph_state,controller/actuator_force', '--wait', '5.0'],
                                env={**_env(), 'ROS_DOMAIN_ID': str(domain)}, capture_output=True, text=True, timeout=30)
