@@ -27,8 +27,9 @@
   loop message; the plant's ``wait_for_recorder`` waits for 0 before step 0. (The file holds these
   statuses too, as every ``/diagnostics`` message.)
 * ``idle_timeout_s`` > 0: after the first stamped loop message, stop cleanly once none has come
-  for that many wall-clock seconds (a script can then simply wait for the recorder to exit and
-  so lose nothing still queued). ``/diagnostics`` (once a second from every node, run or not) and
+  for that many wall-clock seconds AND no plant publishes ``plant/pantograph_state`` any more (a
+  script can then simply wait for the recorder to exit and so lose nothing still queued; a loop
+  that stalls, e.g. on an actuator timeout, while the plant lives never ends the recording). ``/diagnostics`` (once a second from every node, run or not) and
   the one-shot gain (published long before step 0) neither start nor extend that wait.
 """
 import dataclasses
@@ -225,7 +226,8 @@ class RecorderNode(Node):
             pass
 
     def _check_idle(self):
-        if self.last_message_wall is not None and time.monotonic() - self.last_message_wall > self.params.idle_timeout_s:
+        if self.last_message_wall is not None and time.monotonic() - self.last_message_wall > self.params.idle_timeout_s \
+                and self.count_publishers(topics.PANTOGRAPH_STATE) == 0:
             self.done = True
 
     @property
