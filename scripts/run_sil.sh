@@ -11,7 +11,10 @@
 #   scripts/run_sil.sh [--line NAME] [--speed KMH] [--spans N] [--pantograph NAME] [--control on|off]
 #                      [--threshold on|off] [--seed N] [--mode lockstep|paced] [--rtf X] [--distance M]
 #                      [--control-period-steps M] [--catenary-stiffness N_PER_M] [--out runs/NAME.mcap] [--overwrite]
-#                      [--domain-id N] [--allow-supercritical] [--json]
+#                      [--domain-id N] [--allow-supercritical] [--json] [--deploy processes|composed]
+#
+# --deploy composed: the four loop nodes in one process on one executor (panto-graph,
+# panto_sim.workbench.composed_node), same nodes, topics and parameters; the recorder stays its own process.
 #
 # Bad flags: one line on stderr, exit 2. A node that dies before the plant finishes stops the run
 # with that node's exit status (a refused parameter is 2). Without --domain-id a ROS domain nobody
@@ -24,7 +27,7 @@ prog=run_sil.sh
 die() { echo "$prog: error: $*" >&2; exit 2; }
 
 line=beijing_tianjin speed=280 spans=12 pantograph=dsa380 control=on threshold=off seed=0 mode=lockstep rtf=1
-distance=0 period=1 out='' domain='' json=0 overwrite=0 stiffness='' supercritical=false
+distance=0 period=1 deploy=processes out='' domain='' json=0 overwrite=0 stiffness='' supercritical=false
 recorder_idle_s=1.0 recorder_drain_s=10   # the recorder stops 1 s after the last loop message; give up after 10 s
 while [ $# -gt 0 ]; do
   flag=$1
@@ -32,8 +35,8 @@ while [ $# -gt 0 ]; do
     --json) json=1; shift; continue ;;
     --overwrite) overwrite=1; shift; continue ;;
     --allow-supercritical) supercritical=true; shift; continue ;;
-    --help|-h) sed -n '2,19p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
-    --line|--speed|--spans|--pantograph|--control|--threshold|--seed|--mode|--rtf|--distance|--out|--domain-id|--control-period-steps|--catenary-stiffness) ;;
+    --help|-h) sed -n '2,22p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
+    --line|--speed|--spans|--pantograph|--control|--threshold|--seed|--mode|--rtf|--distance|--out|--domain-id|--control-period-steps|--catenary-stiffness|--deploy) ;;
     *) die "unknown flag '$flag' (see --help)" ;;
   esac
   [ $# -ge 2 ] || die "$flag needs a value"
@@ -42,12 +45,13 @@ while [ $# -gt 0 ]; do
     --line) line=$value ;; --speed) speed=$value ;; --spans) spans=$value ;; --pantograph) pantograph=$value ;;
     --control) control=$value ;; --threshold) threshold=$value ;; --seed) seed=$value ;; --mode) mode=$value ;;
     --rtf) rtf=$value ;; --distance) distance=$value ;; --out) out=$value ;; --domain-id) domain=$value ;;
-    --control-period-steps) period=$value ;; --catenary-stiffness) stiffness=$value ;;
+    --control-period-steps) period=$value ;; --catenary-stiffness) stiffness=$value ;; --deploy) deploy=$value ;;
   esac
 done
 case $control in on|off) ;; *) die "--control '$control' must be on or off" ;; esac
 case $threshold in on|off) ;; *) die "--threshold '$threshold' must be on or off" ;; esac
 case $mode in lockstep|paced) ;; *) die "--mode '$mode' must be lockstep or paced" ;; esac
+case $deploy in processes|composed) ;; *) die "--deploy '$deploy' must be processes or composed" ;; esac
 is_number() { [[ $1 =~ ^[0-9]+([.][0-9]*)?([eE][-+]?[0-9]+)?$ ]]; }
 is_int() { [[ $1 =~ ^[0-9]+$ ]]; }
 is_number "$speed" || die "--speed '$speed' is not a number (km/h)"
@@ -178,7 +182,12 @@ start() {  # start NAME COMMAND...: background, remembered for stop_all
 
 # The plant first: the others start once it has accepted its parameters and created its publishers,
 # so a refused plant parameter (--rtf 0, --distance 1e9) is the one line printed, with nothing to stop.
-"$bin/panto-plant" "${params[@]}" > "$tmp/plant.json" &
+# --deploy composed: the plant's process is the whole loop (the plant's JSON line is its last stdout line).
+if [ "$deploy" = composed ]; then
+  "$bin/python" -m panto_sim.workbench.composed_node "${params[@]}" > "$tmp/plant.json" &
+else
+  "$bin/panto-plant" "${params[@]}" > "$tmp/plant.json" &
+fi
 plant=$!
 pids+=("$plant") names+=(plant)
 ROS_DOMAIN_ID=$domain "$bin/python" -m panto_msgs_py.ros_graph_probe --until-published --topics plant/pantograph_state \
@@ -205,9 +214,11 @@ if [ -n "$out" ]; then
     cleanup; rm -f "$partial"; exit $(( rc ? rc : 1 ))
   fi
 fi
-start sensors "$bin/panto-sensors" "${params[@]}"
-start estimator "$bin/panto-estimator" "${params[@]}"
-start controller "$bin/panto-controller" "${params[@]}"
+if [ "$deploy" = processes ]; then
+  start sensors "$bin/panto-sensors" "${params[@]}"
+  start estimator "$bin/panto-estimator" "${params[@]}"
+  start controller "$bin/panto-controller" "${params[@]}"
+fi
 
 status=''
 while kill -0 "$plant" 2>/dev/null; do

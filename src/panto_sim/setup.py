@@ -28,7 +28,9 @@ setup(
             'panto-recorder = panto_sim.recorder_node:main',
             'replay = panto_sim.replay_node:main',
             'panto-replay = panto_sim.replay_node:main',
-            'panto = panto_sim.workbench.cli:main'
+            'panto = panto_sim.workbench.cli:main',
+            # the workbench's second entry: the four loop nodes composed in one process (run_sil.sh --deploy composed)
+            'panto-graph = panto_sim.workbench.composed_node:main'
         ],
     },
 )

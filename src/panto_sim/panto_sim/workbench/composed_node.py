@@ -1,0 +1,142 @@
+"""The SIL graph composed: plant, sensors, estimator and controller as four nodes in ONE process.
+
+The rclpy counterpart of a ROS 2 component container (``ros2 run rclcpp_components
+component_container`` + four ``ros2 component load``): the same node classes, names, topics and
+parameters as ``--deploy processes``, each node still a node of the graph (``ros2 node list``
+shows ``/plant``, ``/sensors``, ``/estimator``, ``/controller``; the recorder, Foxglove or a test
+subscribe to their topics from outside), spun by ONE executor in one thread. What is saved is the
+hop between processes: a message between two of the four still goes through DDS, but no process
+switch and no second core are needed to answer it (issue 11: 0.56 ms against 1.1-1.2 ms per
+lock-step step with four processes).
+
+``panto-graph --ros-args --params-file config/sil.yaml ...`` (scripts/run_sil.sh --deploy composed):
+one ``rclpy.init`` reads the command line for all four; each node takes its own block of the same
+params files (``/**``, then ``plant:``, ``sensors:``, ...) and refuses an override of its own
+block it does not declare, exactly as when it runs alone (ros_node.declare_node_parameters with
+the same argv). A refused parameter is one line ``panto-graph: error: ...`` and exit status 2;
+the process exits with the plant's status once the plant is done; SIGINT/SIGTERM (rclpy's
+handlers shut the context down) stop the spin, every node prints its summary, status as the
+plant's (130/143 are the caller's business: run_sil.sh maps its own signals).
+
+Why here: only panto_sim/workbench/ may import panto_estimator and panto_controller
+(tests/test_layering.py), and rclpy only in *_node.py; this is the workbench's second console
+entry (``panto-graph``) beside ``panto``.
+
+Scheduling (paced real time): ``PANTO_CPU`` = a CPU list (``1`` or ``0,1``) pins the process
+(os.sched_setaffinity) and ``PANTO_NICE`` = an increment (negative needs CAP_SYS_NICE) sets its
+priority (os.nice); both are optional, Linux-only, and a refusal by the OS is a warning, never an
+error (:func:`apply_scheduling`).
+"""
+import os
+import sys
+
+import rclpy
+from rclpy.executors import ExternalShutdownException
+
+from panto_controller.controller_node import ControllerNode
+from panto_estimator.estimator_node import EstimatorNode
+from panto_msgs_py.errors import EXIT_BAD_INPUT, PantoInputError
+from panto_msgs_py.profiling import CallbackTimer, start_profile, stop_profile
+from panto_msgs_py.ros_node import make_executor
+from panto_sim.plant_node import PlantNode
+from panto_sim.sensor_node import SensorNode
+
+PROG = 'panto-graph'
+# The plant first: a refused plant parameter (the scenario's limits) is reported before the
+# controller synthesises its gain; the same order as run_sil.sh starts the processes.
+NODE_CLASSES = (PlantNode, SensorNode, EstimatorNode, ControllerNode)
+
+
+def apply_scheduling(environ=None, log=None):
+    """``PANTO_CPU`` (affinity) and ``PANTO_NICE`` (priority), where the OS offers them; never required.
+
+    Returns what was applied, e.g. ``{'cpus': [1], 'nice': -5}``; a bad value or a refusal is one
+    warning line through ``log`` (default stderr), and the run goes on unpinned.
+    """
+    environ = os.environ if environ is None else environ
+    log = log or (lambda line: print(f'{PROG}: warning: {line}', file=sys.stderr, flush=True))
+    applied = {}
+    cpus = environ.get('PANTO_CPU', '').strip()
+    if cpus:
+        try:
+            wanted = {int(part) for part in cpus.split(',')}
+            os.sched_setaffinity(0, wanted)
+            applied['cpus'] = sorted(os.sched_getaffinity(0))
+        except (ValueError, OSError, AttributeError) as error:
+            log(f'PANTO_CPU={cpus!r} not applied ({error}); running on every CPU')
+    nice = environ.get('PANTO_NICE', '').strip()
+    if nice:
+        try:
+            applied['nice'] = os.nice(int(nice))
+        except (ValueError, OSError) as error:
+            log(f'PANTO_NICE={nice!r} not applied ({error}); running at the default priority')
+    return applied
+
+
+def run_composed(args=None, node_classes=NODE_CLASSES, prog=PROG):
+    """Build ``node_classes`` in one context with the same argv, spin them on one executor until the
+    first (the plant) is done; returns its exit status (2 for a refused parameter)."""
+    argv = list(sys.argv if args is None else args)
+    try:
+        rclpy.init(args=argv)
+    except Exception as error:      # malformed --ros-args: rcl's message, one line
+        print(f'{prog}: error: {" ".join(str(error).split())}', file=sys.stderr)
+        return EXIT_BAD_INPUT
+    apply_scheduling()
+    timing = CallbackTimer() if os.environ.get('PANTO_TIMING') else None
+    if timing is not None:
+        for node_class in node_classes:
+            timing.install(node_class)
+    nodes, profiler, executor = [], None, None
+    status, refused = 0, False
+    try:
+        try:
+            for node_class in node_classes:
+                nodes.append(node_class(argv=argv))
+        except PantoInputError as error:
+            print(f'{prog}: error: {error}', file=sys.stderr)
+            refused = True          # the nodes built so far never ran: no summaries, as a node refused alone
+            return EXIT_BAD_INPUT
+        plant = nodes[0]
+        executor = make_executor(os.environ.get('PANTO_EXECUTOR', 'events'), rclpy.get_default_context())
+        for node in nodes:
+            executor.add_node(node)
+        profiler = start_profile()
+        if timing is not None:
+            timing.start()
+        while rclpy.ok() and not plant.done:
+            executor.spin_once(timeout_sec=0.05)
+        status = plant.exit_code
+    except (KeyboardInterrupt, ExternalShutdownException):
+        status = nodes[0].exit_code if nodes else 0
+    except Exception:
+        # SIGINT/SIGTERM shut the context down while a callback was publishing ("publisher's context is
+        # invalid"): the signal's stop, not a failure of the run. Anything else is a real error.
+        if rclpy.ok():
+            raise
+        status = nodes[0].exit_code if nodes else 0
+    finally:
+        stop_profile(profiler, prog)
+        if timing is not None and hasattr(timing, '_started'):
+            timing.report(prog)
+        for node in ([] if refused else reversed(nodes)):   # the plant's JSON line last on stdout
+            try:
+                node.finish()
+            except Exception as error:    # a summary must never turn a clean stop into a traceback
+                print(f'{prog}: error while finishing {node.get_name()}: {error}', file=sys.stderr)
+        for node in nodes:
+            if executor is not None:
+                executor.remove_node(node)
+            node.destroy_node()
+        if executor is not None:
+            executor.shutdown()
+        rclpy.try_shutdown()
+    return status
+
+
+def main(args=None):
+    sys.exit(run_composed(args))
+
+
+if __name__ == '__main__':
+    main()
