@@ -117,6 +117,9 @@ cat > "$tmp/flags.yaml" <<YAML
 recorder:
   ros__parameters:
     mode: $mode
+controller:
+  ros__parameters:
+    mode: $mode
 plant:
   ros__parameters:
     mode: $mode

@@ -86,6 +86,18 @@ def test_composed_lockstep_recording_equals_offline_loop(tmp_path):
     assert list(_by_stamp(command, dt_ns)) == list(control_steps)
     np.testing.assert_array_equal(command['z'], offline.commanded_force_N[control_steps])
     assert np.any(command['z'] != 0.0)
+    # the loop latency: recorded for every control instant, the same samples as the plant's summary
+    latency = recorded[topics.LOOP_LATENCY]
+    assert list(_by_stamp(latency, dt_ns)) == list(control_steps)
+    assert latency['names'] == [topics.LOOP_LATENCY_JOINT] and np.all(latency['position'][:, 0] > 0.0)
+    assert summary['loop_latency']['samples'] == n == sum(summary['loop_latency']['histogram']['counts'])
+    assert summary['loop_latency']['max_ms'] == pytest.approx(latency['position'][:, 0].max() * 1e3)
+    # panto report: the latency table and figure of a SIL recording
+    report = subprocess.run([str(REPO / '.venv' / 'bin' / 'panto'), 'report', str(out), '--out-dir', str(tmp_path)],
+                            capture_output=True, text=True, timeout=240)
+    assert report.returncode == 0, report.stderr[-2000:]
+    assert '## loop latency' in report.stdout
+    assert (tmp_path / 'report_composed_loop_latency.png').stat().st_size > 0
 
 
 @pytest.mark.parametrize('override,line', [

@@ -10,6 +10,13 @@ Stale inputs (:class:`~panto_controller.watchdog.StaleWatchdog`, on simulated ti
 ``/clock``): after ``stale_after_periods`` control instants without an estimate the controller
 answers every further control instant with the passive force (0 N, or u_l with thresholding)
 until estimates come back.
+
+``mode: paced`` (run_sil.sh passes --mode): a late estimate (its instant already answered
+passively) still proves the input alive (StaleWatchdog.late_estimates_count_as_fresh), so the
+fallback happens only on a genuinely stale input; every answer uses the newest estimate, and its
+age (sim time on /clock minus the estimate's stamp, in control periods) is recorded: the
+``aged_estimates`` count (answered one period or more after their instant) and the histogram in
+the exit summary. In lock-step the age is always 0 and the policy is the one above, unchanged.
 """
 import dataclasses
 import sys
@@ -42,6 +49,8 @@ class ControllerParameters(ScenarioParameters, ControllerSettings):
                                        -1e5, 1e5, read_only=True)
     stale_after_periods: int = param_field(5, 'control periods of sim time without an estimate before the passive '
                                               'fallback', '', 2, 1000000, read_only=True)
+    mode: str = param_field('lockstep', "the plant's mode: paced counts a late estimate as a live input "
+                                        '(see the module docstring)', choices=('lockstep', 'paced'), read_only=True)
 
     def __post_init__(self):
         super().__post_init__()
@@ -70,9 +79,13 @@ class ControllerNode(Node):
             self.law_state = self.law.initial_state()
         self.passive_force_N = self.law.passive_force_N if self.law is not None else 0.0
         self.names = topics.joint_names(pantograph.mass_count)
-        self.watchdog = StaleWatchdog(self.control_dt_ns, p.stale_after_periods)
+        self.watchdog = StaleWatchdog(self.control_dt_ns, p.stale_after_periods,
+                                      late_estimates_count_as_fresh=p.mode == 'paced')
+        self.clock_ns = 0                     # the newest /clock: "now" for an estimate's age
+        self.estimate_age_periods = {}        # age in control periods -> answers with it
         self.commands = 0
-        self.diag = Diagnostics(self, ('malformed_estimates', 'late_estimates', 'stale_commands', 'stale_episodes'))
+        self.diag = Diagnostics(self, ('malformed_estimates', 'late_estimates', 'stale_commands', 'stale_episodes',
+                                       'aged_estimates'))
         spec = topics.TOPICS[topics.ACTUATOR_FORCE]
         self._pub = self.create_publisher(msg_class(spec), topics.ACTUATOR_FORCE, qos_profile(spec))
         self._u_codec = cdr.WrenchZCodec(topics.ACTUATOR_FRAME)             # raw CDR in and out
@@ -119,6 +132,11 @@ class ControllerNode(Node):
         if verdict == 'resumed':
             self.diag.message = ''
             self.get_logger().warning(f'estimates are back at t = {t_ns * 1e-9:.6f} s: feedback resumed')
+        age = max(0, self.clock_ns - t_ns) // self.control_dt_ns
+        self.estimate_age_periods[age] = self.estimate_age_periods.get(age, 0) + 1
+        if age:
+            self.diag.count('aged_estimates', f'estimate stamped {t_ns} ns answered {age} control period(s) '
+                                              'after its instant (paced: the newest estimate there is)')
         if self.law is None:
             self._answer(t_ns, 0.0)
             return
@@ -136,6 +154,7 @@ class ControllerNode(Node):
             except Exception:                 # noqa: BLE001  not a clock: nothing to watch
                 return
         self.sim_clock.advance(t_ns)
+        self.clock_ns = max(self.clock_ns, t_ns)
         verdict = self.watchdog.on_clock(t_ns)
         if verdict is None:
             return
@@ -151,7 +170,8 @@ class ControllerNode(Node):
 
     def finish(self):
         self.diag.publish()
-        say(self, f'{self.commands} commands; {self.diag.summary()}')
+        ages = ', '.join(f'{age}: {n}' for age, n in sorted(self.estimate_age_periods.items()))
+        say(self, f'{self.commands} commands; {self.diag.summary()}; estimate age in control periods: {{{ages}}}')
 
 
 def main(args=None):

@@ -4,6 +4,17 @@ In lock-step the clock stops while the plant waits, so a wall-clock watchdog wou
 slow graph stale; on sim time, "stale" means the plant has passed ``stale_after_periods`` control
 instants (through its own timeout fallback) without an estimate. The controller then answers every
 further control instant on ``/clock`` with the passive force until estimates come back.
+
+Paced mode (``late_estimates_count_as_fresh``): the plant does not wait, so a pipeline that is a few
+periods behind delivers estimates stamped at or before an instant the watchdog has already answered.
+In lock-step such an estimate is simply dropped, and it does not refresh the watchdog (it cannot
+happen there but after a real stall). In paced mode dropping it *and* not counting it as fresh is a
+trap: every later /clock instant then looks stale too, is answered passively, and every estimate
+that follows is "late" again; the controller never acts again (issue 11: 29 stale episodes at
+--rtf 1.0). So in paced mode a late estimate still proves the input alive (it refreshes
+``last_estimate_ns``), and "stale" means what it says: no estimate at all, however old, for
+``stale_after_periods`` control periods. A real controller on hardware works the same way: it uses
+the newest sample it has, one step old if need be.
 """
 import dataclasses
 
@@ -17,11 +28,15 @@ class StaleWatchdog:
     last_answered_ns: int = -1
     last_estimate_ns: int = 0
     stale: bool = False
+    late_estimates_count_as_fresh: bool = False     # paced mode (module docstring)
 
     def accept_estimate(self, t_ns):
         """An estimate stamped ``t_ns`` came: 'late' (its instant was answered already: drop it),
         'resumed' (the first after a stale episode) or 'ok'."""
         if t_ns <= self.last_answered_ns:
+            if self.late_estimates_count_as_fresh and t_ns > self.last_estimate_ns:
+                self.last_estimate_ns = t_ns
+                self.stale = False
             return 'late'
         self.last_estimate_ns = t_ns
         if self.stale:

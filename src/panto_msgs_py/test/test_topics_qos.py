@@ -14,6 +14,7 @@ EXPECTED = {
     'plant/contact_point': 'geometry_msgs/msg/PointStamped',
     'plant/support_uplift': 'sensor_msgs/msg/JointState',
     'plant/applied_force': 'geometry_msgs/msg/WrenchStamped',
+    'plant/loop_latency': 'sensor_msgs/msg/JointState',
     'sensors/displacement': 'sensor_msgs/msg/JointState',
     'estimator/state': 'sensor_msgs/msg/JointState',
     'controller/actuator_force': 'geometry_msgs/msg/WrenchStamped',

@@ -49,6 +49,7 @@ from panto_msgs_py.param_schema import param_field
 from panto_msgs_py.pantograph import load_pantograph
 from panto_sim.actuator import ActuatorModel
 from panto_sim.lockstep import LockstepScheduler, LockstepSettings, last_step
+from panto_sim.loop_latency import LoopLatency
 from panto_sim.metrics import central_section, en50318_statistics
 from panto_sim.params import PlantScenario, check_speed_against_wave_speed, load_line
 from panto_sim.plant import Plant, PlantDivergedError
@@ -176,11 +177,32 @@ class PlantNode(Node):
             clock=time.monotonic, step_plant=self._step_plant, publish_initial=lambda: self._publish(self.outputs),
             count=self.diag.count, report_error=self._report_error, graph_missing=self.graph_missing,
             graph_complete=self._graph_complete)
+        self._init_loop_latency(last, m)
         period = 0.01 if p.mode == 'lockstep' else max(0.001, min(0.01, p.dt * m / p.real_time_factor))
         self._timer = self.create_timer(period, self.scheduler.tick, clock=steady_clock())
         self.get_logger().info(
             f'{p.line}, {p.pantograph}, {p.speed:g} km/h, {p.spans} spans, dt {p.dt:g} s, control every {m} '
             f'step(s), mode {p.mode}; {last} steps ({last * plant.speed * plant.dt:.1f} m)')
+
+    def _init_loop_latency(self, last, m):
+        """The loop latency of every control instant (panto_sim.loop_latency), on its own topic and status."""
+        self.latency = LoopLatency(last, m, self.dt_ns)
+        spec = topics.TOPICS[topics.LOOP_LATENCY]
+        self._latency_pub = self.create_publisher(msg_class(spec), topics.LOOP_LATENCY, qos_profile(spec))
+        self._latency_codec = cdr.JointStateCodec([topics.LOOP_LATENCY_JOINT])
+        spec = topics.TOPICS[topics.DIAGNOSTICS]
+        # a second status ('plant/loop_latency') beside the plant's counts: those stay all-zero in a clean run
+        self._latency_status_pub = self.create_publisher(msg_class(spec), topics.DIAGNOSTICS, qos_profile(spec))
+        self._latency_timer = self.create_timer(1.0, self.publish_loop_latency, clock=steady_clock())
+
+    def publish_loop_latency(self):
+        """``/diagnostics`` status ``plant/loop_latency``: samples, p50/p99/max [us], the histogram's counts."""
+        try:
+            self._latency_status_pub.publish(ros_convert.diagnostic_counts_msg(
+                self.get_clock().now().to_msg(), f'{self.get_name()}/{topics.LOOP_LATENCY_JOINT}',
+                self.latency.diagnostic_counts(), 'loop latency, wall clock'))
+        except Exception:       # context shutting down: diagnostics are best effort
+            pass
 
     # ------------------------------------------------------------------------------ scheduling
     def graph_missing(self):
@@ -231,6 +253,9 @@ class PlantNode(Node):
             except Exception as error:        # noqa: BLE001 (a malformed message must never crash the node)
                 self.diag.count('malformed_commands', f'{topics.ACTUATOR_FORCE}: {error}')
                 return
+        latency_s = self.latency.force_arrived(t_ns, time.perf_counter())
+        if latency_s is not None and self._latency_pub.get_subscription_count():
+            self._latency_pub.publish(self._latency_codec.encode(t_ns, (latency_s,)))
         self.scheduler.on_force(t_ns, force)
 
     def _step_plant(self, command_N):
@@ -252,8 +277,9 @@ class PlantNode(Node):
         # The loop's message first: it starts the sensors -> estimator -> controller chain, and the
         # rest (publishing costs 50-100 us each) then overlaps with that chain on the other core.
         # No loop node orders its work by /clock (stamps carry t_k), and DDS never orders topics.
-        pub[topics.PANTOGRAPH_STATE].publish(self._state_codec.encode(
-            t_ns, out.pantograph_displacement_m, out.pantograph_velocity_m_per_s))
+        state = self._state_codec.encode(t_ns, out.pantograph_displacement_m, out.pantograph_velocity_m_per_s)
+        self.latency.published(k, time.perf_counter())     # the loop latency starts at this publish
+        pub[topics.PANTOGRAPH_STATE].publish(state)
         self.sim_clock.advance(t_ns)
         pub[topics.CLOCK].publish(self._clock_codec.encode(t_ns))
         # The outputs nobody in the loop reads are built only while someone (recorder, Foxglove, a
@@ -315,12 +341,13 @@ class PlantNode(Node):
             'pantograph': p.pantograph, 'speed_kmh': p.speed, 'spans': p.spans, 'dt_s': p.dt,
             'control_period_steps': p.control_period_steps, 'control': p.control, 'threshold': p.threshold,
             'seed': p.seed, 'diagnostics': dict(self.diag.counts), 'fallback_steps': scheduler.fallback_steps[:50],
-            'error': scheduler.error, 'exit_code': self.exit_code,
+            'error': scheduler.error, 'exit_code': self.exit_code, 'loop_latency': self.latency.summary(),
         }
 
     def finish(self):
         """At exit: the JSON line of statistics on stdout, the diagnostics summary in the log."""
         self.diag.publish()
+        self.publish_loop_latency()
         print(json.dumps(self.summary()), flush=True)
         say(self, f'finished at step {self.outputs.step}/{self.last_step}; {self.diag.summary()}')
 

@@ -32,6 +32,7 @@ from panto_msgs_py.recording import read_run
 from panto_msgs_py.topics import resolve_topic_name
 from panto_sim.metrics import (DEFAULT_ANALYSIS_SPANS, STATISTIC_KEYS, central_section, compare_runs, lowpass, rms,
                                run_figures)
+from panto_sim.loop_latency import HISTOGRAM_EDGES_MS
 from panto_sim.offline import RunResult
 from panto_sim.params import load_line
 from panto_sim.workbench.figures import pyplot, save_figure
@@ -276,7 +277,24 @@ def analyse(run):
         'analysis_section_m': list(run.section_m),
         # a diverged or interrupted run gets no EN 50318 statistics: its numbers describe no run of the line
         'statistics': run_figures(run.series, run.analysis_spans) if status == 'complete' else None,
+        'loop_latency': loop_latency_summary(run),
     }
+
+
+def loop_latency_ms(run):
+    """The recorded ``plant/loop_latency`` of a SIL run in ms (one per control instant), or None (offline run)."""
+    if not _has(run.data, T.LOOP_LATENCY) or run.data[T.LOOP_LATENCY]['count'] == 0:
+        return None
+    return run.data[T.LOOP_LATENCY]['position'][:, 0] * 1e3
+
+
+def loop_latency_summary(run):
+    """samples, p50/p99/max [ms] of the recorded loop latency (panto_sim.loop_latency), or None."""
+    values = loop_latency_ms(run)
+    if values is None:
+        return None
+    return {'samples': int(values.size), 'p50_ms': float(np.percentile(values, 50)),
+            'p99_ms': float(np.percentile(values, 99)), 'max_ms': float(values.max())}
 
 
 def compare(passive, active):
@@ -328,7 +346,7 @@ def build_report(paths):
 
 # ----------------------------------------------------------------------------------- figures
 
-FIGURE_KINDS = ('contact_force', 'spectra', 'estimates')
+FIGURE_KINDS = ('contact_force', 'spectra', 'estimates', 'loop_latency')
 
 
 def _save(figure, path, overwrite):
@@ -401,6 +419,26 @@ def write_figures(runs, report, out_dir, stem, overwrite=False):
         figure.suptitle(f'estimate vs truth: {run.name}')
         figure.tight_layout()
         written.append(_save(figure, out_dir / f'{stem}_estimates.png', overwrite))
+
+    with_latency = [(run, loop_latency_ms(run)) for run in runs if loop_latency_ms(run) is not None]
+    if with_latency:       # SIL recordings only: the wall-clock loop latency per control instant
+        figure, axes = plt.subplots(1, 2, figsize=(10, 4))
+        edges = [edge for edge in HISTOGRAM_EDGES_MS if np.isfinite(edge) and edge > 0.0]
+        for run, values in with_latency:
+            axes[0].plot(run.data[T.LOOP_LATENCY]['t_ns'] * 1e-9, values, linewidth=0.5, label=run.name)
+            axes[1].hist(np.clip(values, edges[0], edges[-1]), bins=np.array(edges), histtype='step', label=run.name)
+        axes[0].set_xlabel('control instant t_k [s]')
+        axes[0].set_ylabel('state publish -> force arrival [ms]')
+        axes[0].set_yscale('log')
+        axes[1].set_xscale('log')
+        axes[1].set_xlabel('loop latency [ms]')
+        axes[1].set_ylabel('control instants')
+        for axis in axes:
+            axis.grid(True, linewidth=0.3)
+            axis.legend(fontsize=8)
+        figure.suptitle('loop latency (wall clock)')
+        figure.tight_layout()
+        written.append(_save(figure, out_dir / f'{stem}_loop_latency.png', overwrite))
     return written
 
 
@@ -455,6 +493,12 @@ def format_report(report):
         keys = list(with_rmse[0]['statistics']['estimator_rmse'])
         rows = [[key] + [_fmt(e['statistics']['estimator_rmse'].get(key), 5) for e in with_rmse] for key in keys]
         lines += markdown_table(rows, ['state'] + [e['name'] for e in with_rmse])
+    with_latency = [e for e in every if e.get('loop_latency')]
+    if with_latency:
+        lines += ['', '## loop latency (wall clock, state publish -> force arrival)', '']
+        rows = [[e['name'], e['loop_latency']['samples'], _fmt(e['loop_latency']['p50_ms']),
+                 _fmt(e['loop_latency']['p99_ms']), _fmt(e['loop_latency']['max_ms'])] for e in with_latency]
+        lines += markdown_table(rows, ['run', 'control instants', 'p50 [ms]', 'p99 [ms]', 'max [ms]'])
     if report.get('figures'):
         lines += ['', '## figures', ''] + [f'![{pathlib.Path(p).stem}]({pathlib.Path(p).name})' for p in report['figures']]
     return lines

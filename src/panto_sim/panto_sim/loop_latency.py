@@ -1,0 +1,89 @@
+"""The control loop's wall-clock latency, per control instant (pure; the plant node injects the clock).
+
+For control instant k (k % control_period_steps == 0) the latency is the wall time from the plant's
+publish of ``plant/pantograph_state`` stamped t_k (which starts sensors -> estimator -> controller)
+to the first arrival at the plant of ``controller/actuator_force`` stamped t_k: the round trip of
+one sample through the graph, in lock-step and in paced mode alike. A force stamped with an instant
+the plant never published, or a repeated one, adds no sample. In paced mode an instant whose force
+has not come when its step is due is also a late command (the scheduler counts it); its latency is
+still recorded when the force comes, so the histogram shows by how much it missed.
+
+The summary (the plant's JSON line, ``/diagnostics``, ``panto report``): samples, instants,
+p50/p99/max in ms and a histogram on fixed edges (:data:`HISTOGRAM_EDGES_MS`), so runs compare.
+"""
+import math
+
+import numpy as np
+
+# Edges in ms: finer than the 1 ms control period below it, then decades (a stall of a loaded machine).
+HISTOGRAM_EDGES_MS = (0.0, 0.1, 0.2, 0.3, 0.5, 0.7, 1.0, 1.5, 2.0, 3.0, 5.0, 10.0, 20.0, 50.0, 100.0, 1000.0,
+                      math.inf)
+
+
+def histogram_label(low, high):
+    """``le_0.5ms``-style key of the bin (low, high] for ``/diagnostics`` (keys carry no spaces)."""
+    return f'gt_{low:g}ms' if math.isinf(high) else f'le_{high:g}ms'
+
+
+def histogram_counts(values_ms):
+    """Counts per bin (low, high] of :data:`HISTOGRAM_EDGES_MS` (a latency of exactly 0 goes to the first)."""
+    edges = np.array(HISTOGRAM_EDGES_MS)
+    index = np.clip(np.searchsorted(edges, np.asarray(values_ms, dtype=float), side='left') - 1, 0, len(edges) - 2)
+    return np.bincount(index, minlength=len(edges) - 1)
+
+
+class LoopLatency:
+    """Publish and arrival wall times of every control instant 0, m, 2m, ... <= ``last_step``."""
+
+    def __init__(self, last_step, control_period_steps, dt_ns):
+        self.period = int(control_period_steps)
+        self.dt_ns = int(dt_ns)
+        self.control_dt_ns = self.period * self.dt_ns
+        self.instants = last_step // self.period + 1
+        self.published_s = np.full(self.instants, np.nan)
+        self.latency_s = np.full(self.instants, np.nan)
+        self.samples = 0
+
+    def published(self, step, wall_s):
+        """The state of ``step`` went out at ``wall_s``; only control instants are remembered."""
+        if step % self.period == 0 and step // self.period < self.instants:
+            self.published_s[step // self.period] = wall_s
+
+    def force_arrived(self, t_ns, wall_s):
+        """A force stamped ``t_ns`` came at ``wall_s``: its latency in s, or None (no such instant published,
+        or not its first arrival)."""
+        if t_ns < 0 or t_ns % self.control_dt_ns:
+            return None
+        index = t_ns // self.control_dt_ns
+        if index >= self.instants or math.isnan(self.published_s[index]) or not math.isnan(self.latency_s[index]):
+            return None
+        latency = wall_s - self.published_s[index]
+        self.latency_s[index] = latency
+        self.samples += 1
+        return latency
+
+    def published_instants(self):
+        return int(np.count_nonzero(~np.isnan(self.published_s)))
+
+    def summary(self):
+        """``{'samples', 'published_instants', 'p50_ms', 'p99_ms', 'max_ms', 'histogram': {'edges_ms', 'counts'}}``."""
+        values_ms = self.latency_s[~np.isnan(self.latency_s)] * 1e3
+        counts = histogram_counts(values_ms)
+        percentile = (lambda q: float(np.percentile(values_ms, q))) if values_ms.size else (lambda q: None)
+        return {'samples': int(values_ms.size), 'published_instants': self.published_instants(),
+                'p50_ms': percentile(50), 'p99_ms': percentile(99),
+                'max_ms': float(values_ms.max()) if values_ms.size else None,
+                'histogram': {'edges_ms': [e if math.isfinite(e) else None for e in HISTOGRAM_EDGES_MS],
+                              'counts': [int(c) for c in counts]}}
+
+    def diagnostic_counts(self):
+        """Integer values for ``/diagnostics``: samples, p50/p99/max in microseconds, one count per bin."""
+        summary = self.summary()
+        counts = {'samples': summary['samples'], 'published_instants': summary['published_instants']}
+        for key in ('p50', 'p99', 'max'):
+            value = summary[f'{key}_ms']
+            counts[f'{key}_us'] = -1 if value is None else int(round(value * 1e3))
+        edges = HISTOGRAM_EDGES_MS
+        for i, count in enumerate(summary['histogram']['counts']):
+            counts[histogram_label(edges[i], edges[i + 1])] = count
+        return counts
