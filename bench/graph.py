@@ -1,8 +1,22 @@
-"""Real-time factor of the 4-process SIL graph in lock-step at 1 kHz, and its per-step overhead
-against the rclpy 4-hop ring floor measured on the spot (same executor, same machine).
+"""The SIL graph's real-time table (default), or its per-step overhead against the rclpy ring floor.
 
-    .venv/bin/python bench/graph.py [--distance 300] [--executors events single] [--loops 2000] [--repeat 3]
-                                    [--timing]
+    .venv/bin/python bench/graph.py [--deploy composed processes] [--modes lockstep paced] [--rates 1 2]
+                                    [--rtf 1.0] [--spans 12] [--no-recorder] [--timing]
+    .venv/bin/python bench/graph.py --ring-floor [--distance 300] [--executors events single] [--loops 2000]
+                                    [--repeat 3] [--timing]
+
+The table (issue 11): the README main job (scripts/run_sil.sh: Beijing-Tianjin, 280 km/h, 12 spans,
+control on, seed 0, recorder on with ``--out`` in a temporary folder) for every deployment x mode x
+control rate (``--control-period-steps`` 1 = 1 kHz, 2 = 500 Hz): real-time factor, late commands
+(% of plant steps), loop latency p50/p99/max (the plant's summary: state publish -> force arrival
+per control instant), latency samples / control instants, the controller's stale episodes, sigma(F)
+and its deviation from the lock-step run of the same deployment and rate (same seed), and the
+1-minute load average before each run (the machine is shared: numbers under load are upper bounds).
+``PANTO_CPU`` / ``PANTO_NICE`` in the environment pin / renice the composed process
+(panto_sim.workbench.composed_node.apply_scheduling).
+
+``--ring-floor``: the real-time factor of the 4-process graph in lock-step at 1 kHz, and its per-step
+overhead against the rclpy 4-hop ring floor measured on the spot (same executor, same machine).
 
 Per executor it reports: the ring floor (median and p90 ms per 4-hop loop: relay processes that
 only forward one WrenchStamped), the graph's wall time per control step from the plant's summary
@@ -28,6 +42,7 @@ import pathlib
 import statistics
 import subprocess
 import sys
+import tempfile
 import time
 
 from panto_sim.workbench import Scenario, run
@@ -131,8 +146,78 @@ def offline_compute(distance):
     return 1e3 * result.series.wall_s / result.series.steps
 
 
+def load_average():
+    return os.getloadavg()[0]
+
+
+def sil_run(deploy, mode, period, rtf, spans, recorder, out_dir, timing=False):
+    """One run_sil.sh --json run; returns (summary, stderr, load average before it)."""
+    env = dict(os.environ)
+    env.setdefault('ROS_LOG_DIR', '/tmp/roslog_c')
+    if timing:
+        env['PANTO_TIMING'] = '1'
+    flags = ['--deploy', deploy, '--mode', mode, '--rtf', repr(rtf), '--control-period-steps', str(period),
+             '--spans', str(spans), '--json']
+    if recorder:
+        flags += ['--out', str(pathlib.Path(out_dir) / f'{deploy}_{mode}_{period}.mcap'), '--overwrite']
+    load = load_average()
+    result = subprocess.run(['bash', str(REPO / 'scripts' / 'run_sil.sh'), *flags], env=env, capture_output=True,
+                            text=True, timeout=1800)
+    if result.returncode or not result.stdout.strip():
+        sys.exit(f'run_sil.sh {" ".join(flags)} failed ({result.returncode}): {result.stderr[-800:]}')
+    return json.loads(result.stdout.strip().splitlines()[-1]), result.stderr, load
+
+
+def stale_episodes(stderr):
+    """The controller's stale_episodes from its exit line (``... stale_episodes=N ...``)."""
+    for line in reversed(stderr.splitlines()):
+        if '[controller]' in line and 'stale_episodes=' in line:
+            return int(line.split('stale_episodes=')[1].split(',')[0].split(';')[0])
+    return None
+
+
+def deployment_table(args):
+
+    rows = []
+    with tempfile.TemporaryDirectory(prefix='panto_bench_graph_') as out_dir:
+        for deploy in args.deploy:
+            for period in args.rates:
+                reference = None
+                for mode in sorted(args.modes, key=lambda m: m != 'lockstep'):   # lock-step first: sigma reference
+                    summary, stderr, load = sil_run(deploy, mode, period, args.rtf, args.spans, not args.no_recorder,
+                                                    out_dir, args.timing)
+                    if args.timing:
+                        print('\n'.join(line for line in stderr.splitlines() if line.startswith('[timing]')))
+                    sigma = summary['statistics']['std_N']
+                    if mode == 'lockstep':
+                        reference = sigma
+                    latency = summary['loop_latency']
+                    steps = summary['steps']
+                    rows.append((deploy, mode, f'{1000 // period} Hz', summary['real_time_factor'],
+                                 100.0 * summary['diagnostics']['late_commands'] / steps, latency['p50_ms'],
+                                 latency['p99_ms'], latency['max_ms'], f"{latency['samples']}/{latency['published_instants']}",
+                                 stale_episodes(stderr), sigma,
+                                 None if reference is None else 100.0 * (sigma - reference) / reference, load))
+                    print(f'# {rows[-1]}', flush=True)
+    print(f'| deploy | mode | control | RTF | late % | p50 ms | p99 ms | max ms | latency samples | stale episodes | '
+          f'sigma(F) N | vs lock-step % | load |')
+    print('|---|---|---|---|---|---|---|---|---|---|---|---|---|')
+    fmt = lambda v, d=3: '-' if v is None else (f'{v:.{d}f}' if isinstance(v, float) else str(v))   # noqa: E731
+    for row in rows:
+        print('| ' + ' | '.join([row[0], row[1], row[2], fmt(row[3]), fmt(row[4], 2), fmt(row[5]), fmt(row[6]),
+                                 fmt(row[7], 1), row[8], fmt(row[9]), fmt(row[10]), fmt(row[11], 2),
+                                 fmt(row[12], 2)]) + ' |')
+
+
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument('--ring-floor', action='store_true', help='the 4-process lock-step overhead against the ring')
+    parser.add_argument('--deploy', nargs='+', default=['composed', 'processes'], choices=['composed', 'processes'])
+    parser.add_argument('--modes', nargs='+', default=['lockstep', 'paced'], choices=['lockstep', 'paced'])
+    parser.add_argument('--rates', nargs='+', type=int, default=[1, 2], help='control_period_steps values')
+    parser.add_argument('--rtf', type=float, default=1.0, help='paced real-time factor')
+    parser.add_argument('--spans', type=int, default=12)
+    parser.add_argument('--no-recorder', action='store_true', help='without --out (the README job records)')
     parser.add_argument('--distance', type=float, default=300.0, help='m of line per graph run (300 km/h)')
     parser.add_argument('--executors', nargs='+', default=['events', 'single'], choices=['events', 'single'])
     parser.add_argument('--loops', type=int, default=2000)
@@ -144,6 +229,9 @@ def main():
     args = parser.parse_args()
     if args.ring_member is not None:
         ring_member(args.ring_member, args.loops, args.executor)
+        return
+    if not args.ring_floor:
+        deployment_table(args)
         return
     compute = offline_compute(args.distance)
     print(f'offline closed loop (plant + stages, no ROS): {compute:.3f} ms/step')

@@ -18,6 +18,7 @@ import yaml
 from graph_testing import SCENARIO
 from panto_msgs_py import topics
 from panto_msgs_py.recording import read_run
+from panto_sim.loop_latency import BATCH_INSTANTS
 from panto_sim.workbench import Scenario, run
 from panto_testing import REPO
 
@@ -88,10 +89,14 @@ def test_composed_lockstep_recording_equals_offline_loop(tmp_path):
     assert np.any(command['z'] != 0.0)
     # the loop latency: recorded for every control instant, the same samples as the plant's summary
     latency = recorded[topics.LOOP_LATENCY]
-    assert list(_by_stamp(latency, dt_ns)) == list(control_steps)
-    assert latency['names'] == [topics.LOOP_LATENCY_JOINT] and np.all(latency['position'][:, 0] > 0.0)
+    batches = -(-n // BATCH_INSTANTS)
+    assert list(latency['t_ns']) == [min((b + 1) * BATCH_INSTANTS, n) * dt_ns - dt_ns for b in range(batches)]
+    assert latency['names'] == [f'k_{k}' for k in range(BATCH_INSTANTS)]          # the first batch's
+    values = latency['position'].reshape(-1)[:n]           # batch rows in order; the last one NaN-padded
+    assert np.all(np.isfinite(values)) and np.all(values > 0.0) and np.isnan(latency['position']).sum() == \
+        batches * BATCH_INSTANTS - n
     assert summary['loop_latency']['samples'] == n == sum(summary['loop_latency']['histogram']['counts'])
-    assert summary['loop_latency']['max_ms'] == pytest.approx(latency['position'][:, 0].max() * 1e3)
+    assert summary['loop_latency']['max_ms'] == values.max() * 1e3
     # panto report: the latency table and figure of a SIL recording
     report = subprocess.run([str(REPO / '.venv' / 'bin' / 'panto'), 'report', str(out), '--out-dir', str(tmp_path)],
                             capture_output=True, text=True, timeout=240)

@@ -76,7 +76,7 @@ CONTACT_POINT = 'plant/contact_point'
 SUPPORT_UPLIFT = 'plant/support_uplift'
 APPLIED_FORCE = 'plant/applied_force'
 LOOP_LATENCY = 'plant/loop_latency'
-LOOP_LATENCY_JOINT = 'loop_latency'   # the one name of plant/loop_latency's JointState
+LOOP_LATENCY_STATUS = 'loop_latency'   # the plant's /diagnostics status <node>/loop_latency
 DISPLACEMENT = 'sensors/displacement'
 ESTIMATOR_STATE = 'estimator/state'
 ACTUATOR_FORCE = 'controller/actuator_force'
@@ -103,9 +103,10 @@ _SPECS = (
     # A JointState (not std_msgs/Float64) because a panto time series is stamped: the recorder logs it
     # at t_k (leading_stamp_ns) and read_run gives it as arrays, like every other plant output.
     TopicSpec(LOOP_LATENCY, 'sensor_msgs/msg/JointState', _qos.CONTROL_LOOP,
-              'wall-clock loop latency of control instant t_k: from the publish of plant/pantograph_state t_k '
-              'to the arrival of controller/actuator_force t_k at the plant, position [s]; one name, '
-              '"loop_latency"; published (while subscribed) when the force arrives, in both modes', 'plant'),
+              'wall-clock loop latency of each control instant t_k: from the publish of plant/pantograph_state '
+              't_k to the arrival of controller/actuator_force t_k at the plant; batches of consecutive '
+              'instants, name k_<step> and position = latency [s] (NaN: no force yet), stamped with the '
+              "batch's last instant (panto_sim.loop_latency); both modes", 'plant'),
     TopicSpec(DISPLACEMENT, 'sensor_msgs/msg/JointState', _qos.CONTROL_LOOP,
               'measured displacements [m], position only', 'sensors'),
     TopicSpec(ESTIMATOR_STATE, 'sensor_msgs/msg/JointState', _qos.CONTROL_LOOP,

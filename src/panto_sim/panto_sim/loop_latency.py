@@ -8,12 +8,20 @@ the plant never published, or a repeated one, adds no sample. In paced mode an i
 has not come when its step is due is also a late command (the scheduler counts it); its latency is
 still recorded when the force comes, so the histogram shows by how much it missed.
 
+On ``plant/loop_latency`` the samples go out in batches of :data:`BATCH_INSTANTS` consecutive control
+instants (one JointState: name ``k_<step>`` and position = latency [s] per instant, NaN for an
+instant whose force has not come, stamped with the batch's last instant), a batch once the instants
+of the next batch have been published too (so a late force still makes it), the rest at the end:
+~70 messages for a 12-span run instead of one publish (~70 us) per control instant.
+
 The summary (the plant's JSON line, ``/diagnostics``, ``panto report``): samples, instants,
 p50/p99/max in ms and a histogram on fixed edges (:data:`HISTOGRAM_EDGES_MS`), so runs compare.
 """
 import math
 
 import numpy as np
+
+BATCH_INSTANTS = 100
 
 # Edges in ms: finer than the 1 ms control period below it, then decades (a stall of a loaded machine).
 HISTOGRAM_EDGES_MS = (0.0, 0.1, 0.2, 0.3, 0.5, 0.7, 1.0, 1.5, 2.0, 3.0, 5.0, 10.0, 20.0, 50.0, 100.0, 1000.0,
@@ -43,11 +51,14 @@ class LoopLatency:
         self.published_s = np.full(self.instants, np.nan)
         self.latency_s = np.full(self.instants, np.nan)
         self.samples = 0
+        self.newest_published = -1      # index of the newest control instant published
+        self.flushed = 0                # instants [0, flushed) already sent as batches
 
     def published(self, step, wall_s):
         """The state of ``step`` went out at ``wall_s``; only control instants are remembered."""
         if step % self.period == 0 and step // self.period < self.instants:
             self.published_s[step // self.period] = wall_s
+            self.newest_published = max(self.newest_published, step // self.period)
 
     def force_arrived(self, t_ns, wall_s):
         """A force stamped ``t_ns`` came at ``wall_s``: its latency in s, or None (no such instant published,
@@ -61,6 +72,27 @@ class LoopLatency:
         self.latency_s[index] = latency
         self.samples += 1
         return latency
+
+    def due_batch(self):
+        """``(first, stop)`` instant indices of the next batch to send (a whole batch published behind it), or None."""
+        if self.newest_published - self.flushed < 2 * BATCH_INSTANTS:
+            return None
+        first = self.flushed
+        self.flushed += BATCH_INSTANTS
+        return first, self.flushed
+
+    def final_batches(self):
+        """The batches not sent yet, up to the newest published instant (at the end of the run)."""
+        batches = []
+        while self.flushed <= self.newest_published:
+            first, self.flushed = self.flushed, min(self.flushed + BATCH_INSTANTS, self.newest_published + 1)
+            batches.append((first, self.flushed))
+        return batches
+
+    def batch(self, first, stop):
+        """``(stamp_ns, names, latencies_s)`` of instants [first, stop): stamped with the last instant's t."""
+        names = [f'k_{index * self.period}' for index in range(first, stop)]
+        return (stop - 1) * self.control_dt_ns, names, self.latency_s[first:stop].copy()
 
     def published_instants(self):
         return int(np.count_nonzero(~np.isnan(self.published_s)))

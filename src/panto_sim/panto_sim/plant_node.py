@@ -189,17 +189,23 @@ class PlantNode(Node):
         self.latency = LoopLatency(last, m, self.dt_ns)
         spec = topics.TOPICS[topics.LOOP_LATENCY]
         self._latency_pub = self.create_publisher(msg_class(spec), topics.LOOP_LATENCY, qos_profile(spec))
-        self._latency_codec = cdr.JointStateCodec([topics.LOOP_LATENCY_JOINT])
         spec = topics.TOPICS[topics.DIAGNOSTICS]
         # a second status ('plant/loop_latency') beside the plant's counts: those stay all-zero in a clean run
         self._latency_status_pub = self.create_publisher(msg_class(spec), topics.DIAGNOSTICS, qos_profile(spec))
         self._latency_timer = self.create_timer(1.0, self.publish_loop_latency, clock=steady_clock())
 
+    def _publish_latency_batch(self, first, stop):
+        stamp_ns, names, values = self.latency.batch(first, stop)
+        try:
+            self._latency_pub.publish(cdr.encode_joint_state(stamp_ns, names, values))
+        except Exception:       # context shutting down (a signal): the summary still has every sample
+            pass
+
     def publish_loop_latency(self):
         """``/diagnostics`` status ``plant/loop_latency``: samples, p50/p99/max [us], the histogram's counts."""
         try:
             self._latency_status_pub.publish(ros_convert.diagnostic_counts_msg(
-                self.get_clock().now().to_msg(), f'{self.get_name()}/{topics.LOOP_LATENCY_JOINT}',
+                self.get_clock().now().to_msg(), f'{self.get_name()}/{topics.LOOP_LATENCY_STATUS}',
                 self.latency.diagnostic_counts(), 'loop latency, wall clock'))
         except Exception:       # context shutting down: diagnostics are best effort
             pass
@@ -253,9 +259,7 @@ class PlantNode(Node):
             except Exception as error:        # noqa: BLE001 (a malformed message must never crash the node)
                 self.diag.count('malformed_commands', f'{topics.ACTUATOR_FORCE}: {error}')
                 return
-        latency_s = self.latency.force_arrived(t_ns, time.perf_counter())
-        if latency_s is not None and self._latency_pub.get_subscription_count():
-            self._latency_pub.publish(self._latency_codec.encode(t_ns, (latency_s,)))
+        self.latency.force_arrived(t_ns, time.perf_counter())
         self.scheduler.on_force(t_ns, force)
 
     def _step_plant(self, command_N):
@@ -280,6 +284,9 @@ class PlantNode(Node):
         state = self._state_codec.encode(t_ns, out.pantograph_displacement_m, out.pantograph_velocity_m_per_s)
         self.latency.published(k, time.perf_counter())     # the loop latency starts at this publish
         pub[topics.PANTOGRAPH_STATE].publish(state)
+        batch = self.latency.due_batch()
+        if batch is not None:
+            self._publish_latency_batch(*batch)
         self.sim_clock.advance(t_ns)
         pub[topics.CLOCK].publish(self._clock_codec.encode(t_ns))
         # The outputs nobody in the loop reads are built only while someone (recorder, Foxglove, a
@@ -347,6 +354,8 @@ class PlantNode(Node):
     def finish(self):
         """At exit: the JSON line of statistics on stdout, the diagnostics summary in the log."""
         self.diag.publish()
+        for batch in self.latency.final_batches():
+            self._publish_latency_batch(*batch)
         self.publish_loop_latency()
         print(json.dumps(self.summary()), flush=True)
         say(self, f'finished at step {self.outputs.step}/{self.last_step}; {self.diag.summary()}')

@@ -3,7 +3,7 @@ import math
 
 import numpy as np
 
-from panto_sim.loop_latency import HISTOGRAM_EDGES_MS, LoopLatency, histogram_counts
+from panto_sim.loop_latency import BATCH_INSTANTS, HISTOGRAM_EDGES_MS, LoopLatency, histogram_counts
 
 
 def test_one_sample_per_published_control_instant_first_arrival_only():
@@ -39,3 +39,22 @@ def test_bins_are_right_closed_and_cover_everything():
     assert counts[list(HISTOGRAM_EDGES_MS).index(1.0) - 1] == 1
     assert counts[-1] == 1 and math.isinf(HISTOGRAM_EDGES_MS[-1])
     assert np.all(np.diff(HISTOGRAM_EDGES_MS) > 0)
+
+
+def test_batches_cover_every_published_instant_once_in_order():
+
+    period, last = 2, 2 * (2 * BATCH_INSTANTS + 37)
+    latency = LoopLatency(last_step=last, control_period_steps=period, dt_ns=1000)
+    sent = []
+    for k in range(last + 1):
+        latency.published(k, float(k))
+        latency.force_arrived(k * 1000, k + 0.5)
+        batch = latency.due_batch()
+        if batch is not None:
+            sent.append(batch)
+    assert sent == [(0, BATCH_INSTANTS)]            # the second waits until a third batch is published
+    sent += latency.final_batches()
+    assert sent == [(0, BATCH_INSTANTS), (BATCH_INSTANTS, 2 * BATCH_INSTANTS), (2 * BATCH_INSTANTS, latency.instants)]
+    stamp, names, values = latency.batch(*sent[-1])
+    assert stamp == last * 1000 and names[-1] == f'k_{last}' and len(values) == 38 and np.all(values == 0.5)
+    assert latency.final_batches() == []

@@ -285,7 +285,8 @@ def loop_latency_ms(run):
     """The recorded ``plant/loop_latency`` of a SIL run in ms (one per control instant), or None (offline run)."""
     if not _has(run.data, T.LOOP_LATENCY) or run.data[T.LOOP_LATENCY]['count'] == 0:
         return None
-    return run.data[T.LOOP_LATENCY]['position'][:, 0] * 1e3
+    values = run.data[T.LOOP_LATENCY]['position'].reshape(-1)        # batches of instants, in order
+    return values[np.isfinite(values)] * 1e3
 
 
 def loop_latency_summary(run):
@@ -425,9 +426,9 @@ def write_figures(runs, report, out_dir, stem, overwrite=False):
         figure, axes = plt.subplots(1, 2, figsize=(10, 4))
         edges = [edge for edge in HISTOGRAM_EDGES_MS if np.isfinite(edge) and edge > 0.0]
         for run, values in with_latency:
-            axes[0].plot(run.data[T.LOOP_LATENCY]['t_ns'] * 1e-9, values, linewidth=0.5, label=run.name)
+            axes[0].plot(np.arange(values.size), values, linewidth=0.5, label=run.name)
             axes[1].hist(np.clip(values, edges[0], edges[-1]), bins=np.array(edges), histtype='step', label=run.name)
-        axes[0].set_xlabel('control instant t_k [s]')
+        axes[0].set_xlabel('control instant (answered ones, in order)')
         axes[0].set_ylabel('state publish -> force arrival [ms]')
         axes[0].set_yscale('log')
         axes[1].set_xscale('log')
