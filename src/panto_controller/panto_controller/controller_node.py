@@ -134,9 +134,12 @@ class ControllerNode(Node):
             self.get_logger().warning(f'estimates are back at t = {t_ns * 1e-9:.6f} s: feedback resumed')
         age = max(0, self.clock_ns - t_ns) // self.control_dt_ns
         self.estimate_age_periods[age] = self.estimate_age_periods.get(age, 0) + 1
-        if age:
-            self.diag.count('aged_estimates', f'estimate stamped {t_ns} ns answered {age} control period(s) '
-                                              'after its instant (paced: the newest estimate there is)')
+        if age:     # counted without a /diagnostics publish each (~170 us): the 1 s report carries it
+            counts = self.diag.counts
+            counts['aged_estimates'] = n = counts['aged_estimates'] + 1
+            if n == 1 or n % 1000 == 0:
+                self.get_logger().warning(f'aged_estimates #{n}: estimate stamped {t_ns} ns answered {age} control '
+                                          'period(s) after its instant (paced: the newest estimate there is)')
         if self.law is None:
             self._answer(t_ns, 0.0)
             return

@@ -175,7 +175,7 @@ class PlantNode(Node):
                              wait_for_recorder=p.wait_for_recorder, graph_timeout_s=p.graph_timeout_s,
                              startup_settle_s=p.startup_settle_s),
             clock=time.monotonic, step_plant=self._step_plant, publish_initial=lambda: self._publish(self.outputs),
-            count=self.diag.count, report_error=self._report_error, graph_missing=self.graph_missing,
+            count=self._count, report_error=self._report_error, graph_missing=self.graph_missing,
             graph_complete=self._graph_complete)
         self._init_loop_latency(last, m)
         period = 0.01 if p.mode == 'lockstep' else max(0.001, min(0.01, p.dt * m / p.real_time_factor))
@@ -200,6 +200,18 @@ class PlantNode(Node):
             self._latency_pub.publish(cdr.encode_joint_state(stamp_ns, names, values))
         except Exception:       # context shutting down (a signal): the summary still has every sample
             pass
+
+    def _count(self, key, reason=None, log_every=1000):
+        """The scheduler's counts. A paced late command is counted without its own /diagnostics publish
+        (~170 us each): the 1 s report carries it, so an overloaded paced run does not add a publish per
+        late step to the load that made it late. Everything else publishes at once, as before."""
+        if key != 'late_commands' or self.params.mode != 'paced':
+            self.diag.count(key, reason, log_every)
+            return
+        counts = self.diag.counts
+        counts[key] = n = counts.get(key, 0) + 1
+        if reason and (n == 1 or n % log_every == 0):
+            self.get_logger().warning(f'{key} #{n}: {reason}')
 
     def publish_loop_latency(self):
         """``/diagnostics`` status ``plant/loop_latency``: samples, p50/p99/max [us], the histogram's counts."""
