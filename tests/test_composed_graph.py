@@ -20,6 +20,7 @@ from panto_msgs_py import topics
 from panto_msgs_py.recording import read_run
 from panto_sim.loop_latency import BATCH_INSTANTS
 from panto_sim.workbench import Scenario, run
+from panto_sim.workbench.composed_node import apply_scheduling
 from panto_testing import REPO
 
 SCRIPT = REPO / 'scripts' / 'run_sil.sh'
@@ -128,3 +129,19 @@ def test_composed_refuses_a_bad_node_parameter_like_the_node_alone(override, lin
     assert len(composed_error) == len(alone_error) == 1 and line in composed_error[0]
     assert composed_error[0].split(': error: ', 1)[1] == alone_error[0].split(': error: ', 1)[1]
     assert composed_error[0].startswith('panto-graph: error: ') and composed.stdout == ''
+
+
+def test_scheduling_hints_are_applied_where_the_os_allows_and_never_required():
+    """PANTO_CPU pins (os.sched_setaffinity), PANTO_NICE renices; a bad value is one warning, no failure."""
+    before = os.sched_getaffinity(0)
+    warnings = []
+    try:
+        cpu = min(before)
+        assert apply_scheduling({'PANTO_CPU': str(cpu)}, warnings.append) == {'cpus': [cpu]}
+        assert os.sched_getaffinity(0) == {cpu} and warnings == []
+        assert apply_scheduling({'PANTO_CPU': 'first', 'PANTO_NICE': 'high'}, warnings.append) == {}
+        assert len(warnings) == 2 and "PANTO_CPU='first' not applied" in warnings[0]
+        assert "PANTO_NICE='high' not applied" in warnings[1]
+        assert apply_scheduling({}, warnings.append) == {} and len(warnings) == 2
+    finally:
+        os.sched_setaffinity(0, before)
