@@ -35,7 +35,7 @@ while [ $# -gt 0 ]; do
     --json) json=1; shift; continue ;;
     --overwrite) overwrite=1; shift; continue ;;
     --allow-supercritical) supercritical=true; shift; continue ;;
-    --help|-h) sed -n '2,22p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
+    --help|-h) sed -n '2,23p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
     --line|--speed|--spans|--pantograph|--control|--threshold|--seed|--mode|--rtf|--distance|--out|--domain-id|--control-period-steps|--catenary-stiffness|--deploy) ;;
     *) die "unknown flag '$flag' (see --help)" ;;
   esac
