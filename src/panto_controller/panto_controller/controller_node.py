@@ -126,7 +126,7 @@ class ControllerNode(Node):
             return
         verdict = self.watchdog.accept_estimate(t_ns)
         if verdict == 'late':
-            self.diag.count('late_estimates', f'estimate stamped {t_ns} ns arrived after t = '
+            self._count_per_instant('late_estimates', f'estimate stamped {t_ns} ns arrived after t = '
                                               f'{self.watchdog.last_answered_ns} ns was answered: dropped')
             return
         if verdict == 'resumed':
@@ -134,12 +134,9 @@ class ControllerNode(Node):
             self.get_logger().warning(f'estimates are back at t = {t_ns * 1e-9:.6f} s: feedback resumed')
         age = max(0, self.clock_ns - t_ns) // self.control_dt_ns
         self.estimate_age_periods[age] = self.estimate_age_periods.get(age, 0) + 1
-        if age:     # counted without a /diagnostics publish each (~170 us): the 1 s report carries it
-            counts = self.diag.counts
-            counts['aged_estimates'] = n = counts['aged_estimates'] + 1
-            if n == 1 or n % 1000 == 0:
-                self.get_logger().warning(f'aged_estimates #{n}: estimate stamped {t_ns} ns answered {age} control '
-                                          'period(s) after its instant (paced: the newest estimate there is)')
+        if age:
+            self._count_per_instant('aged_estimates', f'estimate stamped {t_ns} ns answered {age} control '
+                                                      'period(s) after its instant (paced: the newest estimate there is)')
         if self.law is None:
             self._answer(t_ns, 0.0)
             return
@@ -148,6 +145,18 @@ class ControllerNode(Node):
         x_hat[1::2] = velocity
         force, self.law_state = self.law.command(self.law_state, x_hat)
         self._answer(t_ns, force)
+
+    def _count_per_instant(self, key, reason=None):
+        """A count that can happen at every control instant. Paced: without a /diagnostics publish each
+        (~170 us; the 1 s report carries it), logged the first and every 1000th time, so a loop that
+        has fallen behind is not slowed down further by its own counting. Lock-step: Diagnostics.count."""
+        if self.params.mode != 'paced':
+            self.diag.count(key, reason)
+            return
+        counts = self.diag.counts
+        counts[key] = n = counts.get(key, 0) + 1
+        if reason and (n == 1 or n % 1000 == 0):
+            self.get_logger().warning(f'{key} #{n}: {reason}')
 
     def _on_clock(self, data):
         t_ns = cdr.ClockCodec.decode(data)
@@ -168,7 +177,7 @@ class ControllerNode(Node):
             self.get_logger().error(
                 f'no estimate for {periods} control periods (last at t = {self.watchdog.last_estimate_ns * 1e-9:.6f} '
                 f's, now t = {t_ns * 1e-9:.6f} s): passive fallback u = {self.passive_force_N:g} N')
-        self.diag.count('stale_commands')
+        self._count_per_instant('stale_commands')
         self._answer(t_ns, self.passive_force_N)
 
     def finish(self):
