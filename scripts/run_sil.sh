@@ -11,7 +11,7 @@
 #   scripts/run_sil.sh [--line NAME] [--speed KMH] [--spans N] [--pantograph NAME] [--control on|off]
 #                      [--threshold on|off] [--seed N] [--mode lockstep|paced] [--rtf X] [--distance M]
 #                      [--control-period-steps M] [--catenary-stiffness N_PER_M] [--out runs/NAME.mcap] [--overwrite]
-#                      [--domain-id N] [--allow-supercritical] [--json]
+#                      [--domain-id N] [--allow-supercritical] [--faults FILE] [--json]
 #
 # Bad flags: one line on stderr, exit 2. A node that dies before the plant finishes stops the run
 # with that node's exit status (a refused parameter is 2). Without --domain-id a ROS domain nobody
@@ -24,7 +24,7 @@ prog=run_sil.sh
 die() { echo "$prog: error: $*" >&2; exit 2; }
 
 line=beijing_tianjin speed=280 spans=12 pantograph=dsa380 control=on threshold=off seed=0 mode=lockstep rtf=1
-distance=0 period=1 out='' domain='' json=0 overwrite=0 stiffness='' supercritical=false
+distance=0 period=1 out='' domain='' json=0 overwrite=0 stiffness='' supercritical=false faults=''
 recorder_idle_s=1.0 recorder_drain_s=10   # the recorder stops 1 s after the last loop message; give up after 10 s
 while [ $# -gt 0 ]; do
   flag=$1
@@ -33,7 +33,7 @@ while [ $# -gt 0 ]; do
     --overwrite) overwrite=1; shift; continue ;;
     --allow-supercritical) supercritical=true; shift; continue ;;
     --help|-h) sed -n '2,19p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
-    --line|--speed|--spans|--pantograph|--control|--threshold|--seed|--mode|--rtf|--distance|--out|--domain-id|--control-period-steps|--catenary-stiffness) ;;
+    --line|--speed|--spans|--pantograph|--control|--threshold|--seed|--mode|--rtf|--distance|--out|--domain-id|--control-period-steps|--catenary-stiffness|--faults) ;;
     *) die "unknown flag '$flag' (see --help)" ;;
   esac
   [ $# -ge 2 ] || die "$flag needs a value"
@@ -42,7 +42,7 @@ while [ $# -gt 0 ]; do
     --line) line=$value ;; --speed) speed=$value ;; --spans) spans=$value ;; --pantograph) pantograph=$value ;;
     --control) control=$value ;; --threshold) threshold=$value ;; --seed) seed=$value ;; --mode) mode=$value ;;
     --rtf) rtf=$value ;; --distance) distance=$value ;; --out) out=$value ;; --domain-id) domain=$value ;;
-    --control-period-steps) period=$value ;; --catenary-stiffness) stiffness=$value ;;
+    --control-period-steps) period=$value ;; --catenary-stiffness) stiffness=$value ;; --faults) faults=$value ;;
   esac
 done
 case $control in on|off) ;; *) die "--control '$control' must be on or off" ;; esac
@@ -58,6 +58,17 @@ is_int "$seed" || die "--seed '$seed' is not a whole number"
 is_int "$period" || die "--control-period-steps '$period' is not a whole number"
 [ -z "$stiffness" ] || is_number "$stiffness" || die "--catenary-stiffness '$stiffness' is not a number (N/m)"
 [ -z "$domain" ] || { is_int "$domain" && [ "$domain" -le 101 ]; } || die "--domain-id '$domain' must be a whole number in [0, 101]"
+if [ -n "$faults" ]; then   # a faults YAML (config/faults/*.yaml) for the plant, sensors and controller nodes
+  [ -f "$faults" ] || die "--faults '$faults' is not a file (see config/faults/example.yaml)"
+  faults=$(cd "$(dirname "$faults")" && pwd)/$(basename "$faults")
+  "$repo/.venv/bin/python" -c "import sys
+from panto_msgs_py.errors import PantoInputError
+from panto_msgs_py.fault_spec import load_faults
+try:
+    load_faults(sys.argv[1])
+except PantoInputError as error:
+    sys.exit(f'run_sil.sh: error: --faults: {error}')" "$faults" || exit 2
+fi
 partial=''
 if [ -n "$out" ]; then   # refuse before anything starts: a refused run never touches an existing file
   [ -d "$out" ] && die "--out '$out' is a directory; give a file name"
@@ -113,12 +124,19 @@ cat > "$tmp/flags.yaml" <<YAML
 recorder:
   ros__parameters:
     mode: $mode
+sensors:
+  ros__parameters:
+    faults_file: '$faults'
+controller:
+  ros__parameters:
+    faults_file: '$faults'
 plant:
   ros__parameters:
     mode: $mode
     real_time_factor: $(float "$rtf")
     distance_m: $(float "$distance")
     allow_supercritical: $supercritical
+    faults_file: '$faults'
 YAML
 if [ -n "$out" ]; then
   printf '    wait_for_recorder: true\n' >> "$tmp/flags.yaml"

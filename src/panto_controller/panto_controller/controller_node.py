@@ -18,9 +18,11 @@ import numpy as np
 from rclpy.node import Node
 
 from panto_controller.control_law import ControlLaw, ControllerSettings, select_gain
+from panto_controller.supervisor import SupervisorSettings, supervised
 from panto_controller.watchdog import StaleWatchdog
 from panto_msgs_py.errors import PantoInputError
 from panto_msgs_py import cdr, convert, ros_convert, stamps, topics
+from panto_msgs_py.fault_spec import FaultsParameters, load_faults
 from panto_msgs_py.ros_clock import default_use_sim_time, StampClock
 from panto_msgs_py.ros_convert import deserialize
 from panto_msgs_py.ros_diagnostics import Diagnostics
@@ -31,7 +33,7 @@ from panto_msgs_py.param_schema import param_field
 
 
 @dataclasses.dataclass(frozen=True)
-class ControllerParameters(ScenarioParameters, ControllerSettings):
+class ControllerParameters(ScenarioParameters, ControllerSettings, SupervisorSettings, FaultsParameters):
     """Parameters of the ``controller`` node: the scenario, :class:`ControllerSettings` and the node's own."""
 
     gain_file: str = param_field('', 'YAML gain file (panto design controller); empty = synthesise at start-up',
@@ -66,7 +68,9 @@ class ControllerNode(Node):
             self.gain = select_gain(p, pantograph, catenary_stiffness_N_per_m=p.catenary_stiffness,
                                     gain_file=p.gain_file)
             thresholds = (p.threshold_u_s, p.threshold_u_h, p.threshold_u_l) if p.threshold else None
-            self.law = ControlLaw(self.gain, p, p.control_dt_s, thresholds=thresholds)
+            # the supervisor and the force link fault around the law (the controller sends that link)
+            self.law = supervised(ControlLaw(self.gain, p, p.control_dt_s, thresholds=thresholds), p, p.control_dt_s,
+                                  faults=load_faults(p.faults_file) if p.faults_file else None, seed=p.seed)
             self.law_state = self.law.initial_state()
         self.passive_force_N = self.law.passive_force_N if self.law is not None else 0.0
         self.names = topics.joint_names(pantograph.mass_count)
@@ -126,7 +130,18 @@ class ControllerNode(Node):
         x_hat[0::2] = position
         x_hat[1::2] = velocity
         force, self.law_state = self.law.command(self.law_state, x_hat)
+        self._log_transitions()
         self._answer(t_ns, force)
+
+    def _log_transitions(self):
+        supervisor = getattr(self.law, 'supervisor', None)      # SupervisedLaw (panto_controller.supervisor)
+        if supervisor is None:
+            return
+        self.diag.counts['supervisor_passive_steps'] = supervisor.passive_steps
+        for time_s, mode, reason in supervisor.transitions[self.diag.counts.get('supervisor_transitions', 0):]:
+            self.get_logger().warning(f'supervisor: {mode} at t = {time_s:.6f} s ({reason})')
+        self.diag.counts['supervisor_transitions'] = len(supervisor.transitions)
+        self.diag.message = 'supervisor: passive' if supervisor.passive else ''
 
     def _on_clock(self, data):
         t_ns = cdr.ClockCodec.decode(data)

@@ -16,7 +16,8 @@ import numpy as np
 
 from panto_estimator.fading_kalman import (DEFAULT_ALPHA, DEFAULT_DISTURBANCE_VARIANCE_N2, DEFAULT_INITIAL_VARIANCE,
                                            DEFAULT_MEASUREMENT_VARIANCE_M2, DEFAULT_PROCESS_VARIANCE,
-                                           FadingKalmanFilter, pantograph_filter_model)
+                                           FadingKalmanFilter, FilterState, filter_predict, pantograph_filter_model)
+from panto_estimator.gating import DEFAULT_GATE_THRESHOLD, robust_update
 from panto_msgs_py.param_check import check_fields
 from panto_msgs_py.param_schema import param_field
 
@@ -38,6 +39,10 @@ class EstimatorSettings:
                                                      'random-walk variance per step of the contact-force deviation '
                                                      'state; 0 = the paper\'s 2n-state filter', 'N^2', 0.0, 1e8,
                                                      read_only=True)
+    filter_gating: bool = param_field(False, 'chi-square innovation gating per measurement channel (gating.py); '
+                                             'off = the paper\'s filter', read_only=True)
+    filter_gate_threshold: float = param_field(DEFAULT_GATE_THRESHOLD, 'gate on e_i^2/S_ii; default the 99.9 % '
+                                               'quantile of chi2(1)', '', 1.0, 1e4, read_only=True)
 
     def __post_init__(self):
         check_fields(self)
@@ -54,10 +59,35 @@ class PantographEstimator:
             initial_variance=settings.filter_initial_variance, alpha=settings.filter_alpha,
             disturbance_variance_N2=settings.filter_disturbance_variance)
         self.filter = FadingKalmanFilter(model)
+        self.gate_threshold = settings.filter_gate_threshold if settings.filter_gating else None
+        self.gated_samples = 0           # channel samples rejected by the gate
+        self.missing_samples = 0         # channel samples that were NaN (dropout, lost message)
+        self.predict_only_steps = 0      # steps without any accepted channel
+        self.last_nis = 0.0
 
     def step(self, measurement, previous_force_N):
-        """x_hat_k = [x1, x1', ..., xn, xn'] from y_k and the force u_{k-1} applied over the last period."""
-        return self.filter.step(measurement, [previous_force_N])
+        """x_hat_k = [x1, x1', ..., xn, xn'] from y_k and the force u_{k-1} applied over the last period.
+
+        A NaN channel is missing (left out of the update, gating.py); with gating on, an implausible
+        channel is rejected. Without either, the paper's filter step, unchanged.
+        """
+        y = np.asarray(measurement, dtype=float)
+        if self.gate_threshold is None and np.isfinite(y).all():
+            return self.filter.step(measurement, [previous_force_N])
+        model, state = self.filter.model, self.filter.state
+        x_prior, P_prior, _, _ = filter_predict(model, state, [previous_force_N])
+        update = robust_update(x_prior, P_prior, y, model.C_d, model.R, model.y_op, self.gate_threshold)
+        self.gated_samples += update.gated
+        self.missing_samples += update.missing
+        self.predict_only_steps += update.gated + update.missing == y.size
+        self.last_nis = update.nis
+        self.filter.replace_state(FilterState(x=update.x, P=update.P, step_count=state.step_count + 1))
+        return self.filter.estimate
+
+    def robustness_counts(self):
+        """Counts for the node summary, /diagnostics and the report (statistics keys)."""
+        return {'gated_samples': self.gated_samples, 'missing_samples': self.missing_samples,
+                'predict_only_steps': self.predict_only_steps}
 
     def prepare(self, previous_force_N):
         """Predict with u_{k-1} before y_k arrives (the node does it while the plant steps); same numbers."""

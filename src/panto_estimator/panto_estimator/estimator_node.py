@@ -62,7 +62,8 @@ class EstimatorNode(Node):
         self.pairing = InputPairing(self.control_dt_ns, p.force_timeout_s)
         self.estimates = 0
         self.diag = Diagnostics(self, ('malformed_measurements', 'malformed_commands', 'out_of_order_measurements',
-                                       'missing_commands', 'buffer_overflows'))
+                                       'missing_commands', 'buffer_overflows', 'gated_samples', 'missing_samples',
+                                       'predict_only_steps'))
         spec = topics.TOPICS[topics.ESTIMATOR_STATE]
         self._pub = self.create_publisher(msg_class(spec), topics.ESTIMATOR_STATE, qos_profile(spec))
         # raw CDR in and out (panto_msgs_py.cdr); typed only for what the codecs do not take
@@ -85,8 +86,12 @@ class EstimatorNode(Node):
         else:
             try:
                 msg = deserialize(data, topics.DISPLACEMENT)
-                reason = convert.check_joint_state(msg, topics.DISPLACEMENT, expected_names=self.names)
                 t_ns, y = stamps.ns_from_stamp(msg.header.stamp), np.asarray(msg.position, dtype=float)
+                if y.size == len(self.names) and np.isnan(y).any():
+                    # a NaN channel is a missing sample (sensor dropout, lost message: panto_msgs_py.link_faults);
+                    # the rest of the message must be valid, the filter then predicts that channel (gating.py)
+                    msg.position = np.nan_to_num(y, nan=0.0).tolist()
+                reason = convert.check_joint_state(msg, topics.DISPLACEMENT, expected_names=self.names)
             except Exception as error:        # noqa: BLE001
                 reason = f'{topics.DISPLACEMENT}: {error}'
         if reason:
@@ -129,6 +134,8 @@ class EstimatorNode(Node):
                 self.diag.count('missing_commands', f'no command stamped {step.t_ns - self.control_dt_ns} ns for the '
                                                     f'measurement at {step.t_ns} ns: using 0 N (the plant fallback)')
             estimate = self.stage.step(step.measurement, step.previous_force_N)
+            # robust-update counts (gating.py): published with the next periodic /diagnostics, not per sample
+            self.diag.counts.update(self.stage.robustness_counts())
             self._pub.publish(self._x_codec.encode(step.t_ns, estimate[0::2], estimate[1::2]))
             self.estimates += 1
 

@@ -301,6 +301,11 @@ class FadingKalmanFilter:
         self._prior = None
         return self.estimate
 
+    def replace_state(self, state):
+        """Continue from ``state`` (a :class:`FilterState` made by a robust update, panto_estimator.gating)."""
+        self._state = state
+        self._prior = None
+
     def predict(self, u_prev):
         """Do now all of the step that does not need y_k (a node does it while it waits for y_k).
 

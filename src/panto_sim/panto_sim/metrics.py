@@ -296,3 +296,8 @@ def compare_runs(passive, active):
         'passive_min_N': passive['actual_min_N'], 'active_min_N': active['actual_min_N'],
         'control_force_rms_N': active['control_force_rms_N'],
     }
+
+
+def passive_time_percent(passive_control_steps, control_steps):
+    """Share of the control instants at which the safety supervisor held the passive force, in %."""
+    return 100.0 * passive_control_steps / control_steps if control_steps else 0.0

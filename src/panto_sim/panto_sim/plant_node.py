@@ -42,12 +42,14 @@ from panto_msgs_py import cdr, convert, ros_convert, topics
 from panto_msgs_py.ros_clock import default_use_sim_time, StampClock, steady_clock
 from panto_msgs_py.ros_convert import deserialize
 from panto_msgs_py.ros_diagnostics import Diagnostics
+from panto_msgs_py.fault_spec import FaultsParameters, load_faults
 from panto_msgs_py.ros_node import declare_node_parameters, run_node, say
 from panto_msgs_py.ros_topics import msg_class, qos_profile
 from panto_msgs_py.scenario_params import EXIT_FAILURE, RECORDER_NODE, check_dt_ns, ScenarioParameters
 from panto_msgs_py.param_schema import param_field
 from panto_msgs_py.pantograph import load_pantograph
 from panto_sim.actuator import ActuatorModel
+from panto_sim.faults import ActuatorFaults
 from panto_sim.lockstep import LockstepScheduler, LockstepSettings, last_step
 from panto_sim.metrics import central_section, en50318_statistics
 from panto_sim.params import MESH_KINDS, PlantScenario, check_speed_against_wave_speed, load_line, mesh_warning
@@ -62,7 +64,7 @@ RECORDED_LOOP = PLANT_TOPICS + (topics.DISPLACEMENT, topics.ESTIMATOR_STATE, top
 
 
 @dataclasses.dataclass(frozen=True)
-class PlantParameters(ScenarioParameters):
+class PlantParameters(ScenarioParameters, FaultsParameters):
     """Parameters of the ``plant`` node."""
 
     mode: str = param_field('lockstep', 'lockstep: wait for the force of every control step; paced: wall clock',
@@ -132,6 +134,9 @@ class PlantNode(Node):
         self.dt_ns = check_dt_ns(p)
         self.plant = plant = build_plant(p, self.get_logger())
         self.actuator = ActuatorModel(p.actuator_model, plant.dt, p.actuator_delay_steps, p.actuator_time_constant)
+        faults = load_faults(p.faults_file)
+        if faults.actuator:                   # the actuator faults after the nominal model (panto_sim.faults)
+            self.actuator = ActuatorFaults(faults, p.seed, plant.dt, self.actuator)
         m = p.control_period_steps
         self.last_step = last = last_step(plant.total_steps, plant.speed, plant.dt, p.distance_m, p.duration_s)
         self.names = topics.joint_names(plant.n_masses)

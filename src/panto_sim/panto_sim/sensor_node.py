@@ -13,6 +13,7 @@ import numpy as np
 from rclpy.node import Node
 
 from panto_msgs_py import cdr, convert, stamps, topics
+from panto_msgs_py.fault_spec import FaultsParameters, load_faults
 from panto_msgs_py.ros_clock import default_use_sim_time, StampClock
 from panto_msgs_py.ros_convert import deserialize
 from panto_msgs_py.ros_diagnostics import Diagnostics
@@ -23,7 +24,7 @@ from panto_sim.sensors import SensorSettings, SensorStage
 
 
 @dataclasses.dataclass(frozen=True)
-class SensorParameters(ScenarioParameters, SensorSettings):
+class SensorParameters(ScenarioParameters, SensorSettings, FaultsParameters):
     """Parameters of the ``sensors`` node: the scenario and :class:`~panto_sim.sensors.SensorSettings`."""
 
 
@@ -35,7 +36,8 @@ class SensorNode(Node):
         self.dt_ns = check_dt_ns(p)
         self.control_dt_ns = self.dt_ns * p.control_period_steps
         pantograph = p.load_pantograph()
-        self.stage = SensorStage(p, pantograph.mass_count, p.seed)
+        self.stage = SensorStage(p, pantograph.mass_count, p.seed, control_dt_s=p.control_dt_s,
+                                 faults=load_faults(p.faults_file, pantograph.mass_count) if p.faults_file else None)
         self.stage.prepare()
         self.names = topics.joint_names(pantograph.mass_count)
         self.last_ns = None

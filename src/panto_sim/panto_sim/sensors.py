@@ -17,8 +17,10 @@ import dataclasses
 import numpy as np
 
 from panto_msgs_py.errors import PantoInputError, require_range
+from panto_msgs_py.link_faults import DISPLACEMENT_LINK, link_channel
 from panto_msgs_py.param_check import check_fields
 from panto_msgs_py.param_schema import param_field
+from panto_sim.faults import SensorFaults
 
 #: Standard deviation of each displacement channel in m (Sec. IV-A: R = 1e-4 m^2).
 DEFAULT_NOISE_STD_M = 0.01
@@ -122,12 +124,21 @@ def sensor_rng(seed):
 class SensorStage:
     """y_k = x_k + v_k on every mass at a control instant, from the run's seeded generator."""
 
-    def __init__(self, settings, mass_count, seed):
+    def __init__(self, settings, mass_count, seed, faults=None, control_dt_s=1e-3):
         self.sensors = DisplacementSensors(settings.sensor_noise_std, rng=sensor_rng(seed))
         self.mass_count = mass_count
+        # faults (panto_msgs_py.fault_spec.FaultSpec): the sensors' own, then the displacement link
+        # (applied here, by the sending stage, so the graph and the offline loop see the same samples)
+        self.faults = SensorFaults(faults, seed, control_dt_s) if faults is not None and faults.sensors else None
+        self.link = link_channel(faults, DISPLACEMENT_LINK, seed, control_dt_s)
 
     def measure(self, true_displacements_m):
-        return self.sensors.measure(true_displacements_m)
+        y = self.sensors.measure(true_displacements_m)
+        if self.faults is not None:
+            y = self.faults.apply(y)
+        if self.link is not None:
+            y = self.link.transmit(y)
+        return y
 
     def prepare(self):
         """Draw the next measurement's noise ahead (the sensors node does it between states); same numbers."""

@@ -20,9 +20,11 @@ import sys
 import numpy as np
 
 from panto_controller.control_law import ControllerSettings
+from panto_controller.supervisor import SupervisorSettings
 from panto_controller.design import write_gain_yaml
 from panto_controller.hinf_lmi import SynthesisError, check_design, evaluate_gain, paper_gain
 from panto_controller.stiffness_fit import write_stiffness_yaml
+from panto_estimator.estimator import EstimatorSettings
 from panto_msgs_py.config import config_dir
 from panto_msgs_py.errors import EXIT_BAD_INPUT, PantoInputError
 from panto_msgs_py.output_files import atomic_output, partial_path, prepare_output, safe_file_stem
@@ -34,6 +36,7 @@ from panto_sim.workbench.design import (STIFFNESS_FIT_POINTS, STIFFNESS_FIT_SPAN
                                         fit_catenary_stiffness, line_digest, scenario_gain, scenario_line,
                                         stiffness_fit_plant)
 from panto_sim.workbench.experiments import ExperimentOptions, experiment_table, run_paper_experiments, to_json
+from panto_sim.workbench.faults_experiment import cmd_faults_experiment
 from panto_sim.workbench.figures import plot_contact_force, plot_design_sweep
 from panto_sim.workbench.loop import run
 from panto_sim.workbench.mcap_run import run_to_mcap
@@ -127,6 +130,12 @@ def add_scenario_arguments(parser):
                         help='stop after this distance travelled, m (default 0: the whole line)')
     parser.add_argument('--allow-supercritical', action='store_true',
                         help="run at or above the contact wire's wave speed sqrt(T/rho) (research)")
+    parser.add_argument('--faults', default=None, metavar='FILE',
+                        help='sensor, actuator and link faults (config/faults/*.yaml)')
+    parser.add_argument('--gating', type=_on_off, default=False, metavar='on|off',
+                        help='chi-square innovation gating in the estimator (default off: the paper\'s filter)')
+    parser.add_argument('--supervisor', type=_on_off, default=False, metavar='on|off',
+                        help='safety supervisor: passive force when the estimate or the command is implausible')
 
 
 def scenario_from_arguments(args):
@@ -138,7 +147,9 @@ def scenario_from_arguments(args):
                     threshold=args.threshold, control_period_steps=args.control_period_steps, actuator=args.actuator,
                     analysis_spans=args.analysis_spans, gain_file=args.gain,
                     catenary_stiffness_N_per_m=args.catenary_stiffness, allow_supercritical=args.allow_supercritical,
-                    distance_m=args.distance)
+                    distance_m=args.distance, faults=args.faults,
+                    estimator_settings=EstimatorSettings(filter_gating=args.gating),
+                    supervisor_settings=SupervisorSettings(supervisor=args.supervisor))
 
 
 def _print(summary, as_json):
@@ -238,8 +249,10 @@ def _scheduler_address(text):
 
 
 def cmd_experiment(args):
+    if args.name == 'faults':
+        return cmd_faults_experiment(args)
     out_dir = pathlib.Path(args.out_dir)
-    options = ExperimentOptions(spans=args.spans, seeds=args.seeds, out_dir=out_dir, progress=not args.json,
+    options = ExperimentOptions(spans=args.spans or 12, seeds=args.seeds, out_dir=out_dir, progress=not args.json,
                                 workers=args.workers, scheduler=args.scheduler,
                                 campaign_dir=pathlib.Path(args.campaign_out) if args.campaign_out else None)
     try:
@@ -385,8 +398,10 @@ def make_parser():
     validate_parser.set_defaults(handler=cmd_validate)
 
     experiment_parser = commands.add_parser('experiment', help="reproduce the paper's experiments offline")
-    experiment_parser.add_argument('name', choices=['paper'], help='the experiment set')
-    experiment_parser.add_argument('--spans', type=_count(3, 400), default=12, help='spans of the Beijing-Tianjin model')
+    experiment_parser.add_argument('name', choices=['paper', 'faults'],
+                                   help='the experiment set: paper (Sec. IV) or faults (the degradation table)')
+    experiment_parser.add_argument('--spans', type=_count(3, 400), default=None,
+                                   help='spans of the Beijing-Tianjin model (default 12; faults: 6)')
     experiment_parser.add_argument('--seeds', type=_count(1, 50), default=3, help='sensor-noise seeds per controlled case')
     experiment_parser.add_argument('--out-dir', default='runs/experiment_paper', help='figures and tables go here')
     experiment_parser.add_argument('--workers', type=_count(1, 512), default=None,

@@ -27,6 +27,7 @@ from panto_sim.offline import RunResult, simulate
 from panto_sim.plant import PlantDivergedError
 from panto_sim.sensors import SensorStage
 from panto_sim.workbench.design import build_plant, catenary_stiffness, check_scenario_limits, scenario_gain
+from panto_sim.workbench.fault_loop import actuator_with_faults, fault_statistics, scenario_faults, supervised_law
 from panto_sim.workbench.scenario import parse_actuator
 
 
@@ -83,9 +84,10 @@ def build_loop(scenario, plant, k_bar, gain, thresholds):
     control_dt = scenario.control_dt_s
     law = None
     if gain is not None:
-        law = ControlLaw(gain, scenario.controller_settings, control_dt, thresholds=thresholds)
+        law = supervised_law(scenario, ControlLaw(gain, scenario.controller_settings, control_dt, thresholds=thresholds))
     return ClosedLoop(
-        sensors=SensorStage(scenario.sensor_settings, model.mass_count, scenario.seed),
+        sensors=SensorStage(scenario.sensor_settings, model.mass_count, scenario.seed, faults=scenario_faults(scenario),
+                            control_dt_s=control_dt),
         estimator=PantographEstimator(scenario.estimator_settings, model, uplift_force_N=plant.uplift_force_N,
                                       control_dt_s=control_dt, catenary_stiffness_N_per_m=k_bar),
         law=law, control_period_steps=scenario.control_period_steps)
@@ -93,7 +95,8 @@ def build_loop(scenario, plant, k_bar, gain, thresholds):
 
 def build_actuator(scenario, plant):
     kind, delay_steps, time_constant = parse_actuator(scenario.actuator)
-    return ActuatorModel(kind, plant.dt, delay_steps, time_constant) if kind != 'none' else None
+    return actuator_with_faults(scenario, plant.dt,
+                                ActuatorModel(kind, plant.dt, delay_steps, time_constant) if kind != 'none' else None)
 
 
 def derive_run_thresholds(scenario, plant, k_bar, gain):
@@ -147,8 +150,9 @@ def run(scenario, *, progress=False, on_step=None, plant=None, mcap_writer=None)
         for callback in callbacks:
             callback(outputs, commanded, control_loop)
     status = 'interrupted'
+    actuator = build_actuator(scenario, plant)
     try:
-        series = simulate(plant, control_loop=loop, actuator=build_actuator(scenario, plant),
+        series = simulate(plant, control_loop=loop, actuator=actuator,
                           steps=last_step(plant.total_steps, plant.speed, plant.dt, scenario.distance_m, scenario.duration_s),
                           analysis_spans=scenario.analysis_spans, progress=progress,
                           on_step=each_step if callbacks else None)
@@ -159,6 +163,8 @@ def run(scenario, *, progress=False, on_step=None, plant=None, mcap_writer=None)
     finally:
         if writer is not None:
             writer.close(status)
-    return Result(scenario=scenario, statistics=statistics_of(scenario, series, gain, k_bar, plant), series=series,
+    statistics = statistics_of(scenario, series, gain, k_bar, plant)
+    statistics.update(fault_statistics(scenario, loop, actuator))
+    return Result(scenario=scenario, statistics=statistics, series=series,
                   gain=gain, thresholds_N=thresholds, catenary_stiffness_N_per_m=k_bar, plant=plant,
                   warnings=warnings)

@@ -14,8 +14,10 @@ import dataclasses
 import typing
 
 from panto_controller.control_law import ControllerSettings
+from panto_controller.supervisor import SupervisorSettings
 from panto_estimator.estimator import EstimatorSettings
 from panto_msgs_py.errors import PantoInputError, require_range
+from panto_msgs_py.fault_spec import load_faults
 from panto_msgs_py.param_schema import from_mapping, parameter_specs
 from panto_msgs_py.scenario_params import (DEFAULT_DT_S, DEFAULT_ELEMENT_LENGTH_M, DEFAULT_LINE, DEFAULT_PANTOGRAPH,
                                            DEFAULT_SPANS, DEFAULT_SPEED_KMH)
@@ -91,6 +93,8 @@ class Scenario:
     sensor_settings: SensorSettings = SensorSettings()
     estimator_settings: EstimatorSettings = EstimatorSettings()
     controller_settings: ControllerSettings = ControllerSettings()
+    faults: typing.Optional[str] = None               # a faults YAML (config/faults/*.yaml); None = no faults
+    supervisor_settings: SupervisorSettings = SupervisorSettings()
 
     def __post_init__(self):
         for name in ('line', 'pantograph'):
@@ -134,8 +138,12 @@ class Scenario:
         if self.catenary_stiffness_N_per_m is not None:
             object.__setattr__(self, 'catenary_stiffness_N_per_m', require_range(
                 'catenary_stiffness', self.catenary_stiffness_N_per_m, 0.0, 1e6, low_open=True, unit='N/m'))
+        if self.faults is not None:
+            if not isinstance(self.faults, str):
+                raise PantoInputError(f'faults={self.faults!r} must be the path of a faults YAML or None')
+            load_faults(self.faults)              # a bad file is one line here, not a traceback mid-run
         for name, cls in (('sensor_settings', SensorSettings), ('estimator_settings', EstimatorSettings),
-                          ('controller_settings', ControllerSettings)):
+                          ('controller_settings', ControllerSettings), ('supervisor_settings', SupervisorSettings)):
             if not isinstance(getattr(self, name), cls):
                 raise PantoInputError(f'{name} must be a {cls.__name__}')
 
@@ -163,7 +171,8 @@ class Scenario:
             if key not in known:
                 raise PantoInputError(f'{where}: unknown key {key!r}; allowed: {", ".join(known)}')
             settings = {'sensor_settings': SensorSettings, 'estimator_settings': EstimatorSettings,
-                        'controller_settings': ControllerSettings}.get(key)
+                        'controller_settings': ControllerSettings,
+                        'supervisor_settings': SupervisorSettings}.get(key)
             if settings is not None and isinstance(value, dict):
                 value = from_mapping(settings, value, where=f'{where}: {key}')
             elif isinstance(value, list):
@@ -202,4 +211,5 @@ class Scenario:
             distance_m=p.get('distance_m', 0.0), duration_s=p.get('duration_s', 0.0),
             catenary_stiffness_N_per_m=stiffness if stiffness else None,
             sensor_settings=_settings(SensorSettings, p), estimator_settings=_settings(EstimatorSettings, p),
-            controller_settings=_settings(ControllerSettings, p))
+            controller_settings=_settings(ControllerSettings, p),
+            faults=p.get('faults_file') or None, supervisor_settings=_settings(SupervisorSettings, p))
