@@ -9,12 +9,14 @@ import numpy as np
 import pytest
 
 from panto_controller.supervisor import Supervisor, SupervisorSettings
+from panto_estimator.estimator import EstimatorSettings
 from panto_estimator.gating import DEFAULT_GATE_THRESHOLD, robust_update
 from panto_msgs_py.errors import PantoInputError
 from panto_msgs_py.fault_spec import fault_rng, parse_faults
 from panto_msgs_py.link_faults import LinkChannel
 from panto_sim.faults import ActuatorFaults
 from panto_sim.sensors import SensorSettings, SensorStage, sensor_rng
+from panto_sim.workbench import Scenario, run
 
 N = 20000
 DT = 1e-3
@@ -206,3 +208,26 @@ def test_supervisor_goes_passive_after_saturating_too_long():
     supervisor = Supervisor(SupervisorSettings(supervisor=True, supervisor_saturation_s=0.05), DT)
     modes = [supervisor.step(np.zeros(6), 100.0, 100.0) for _ in range(60)]
     assert modes.index(True) == 49 and len(supervisor.transitions) == 1      # the 50th saturated period
+
+
+def test_gating_and_supervisor_without_faults_move_the_nominal_sigma_by_less_than_one_percent():
+    """The robust parts switched on in a fault-free run: the README numbers stay within 1 % (measured:
+    at most 0.63 % over 280/320/360 km/h x seeds 0-2) and the gate rejects few healthy samples."""
+    nominal = run(Scenario(speed_kmh=280.0, control=True, seed=2))
+    robust = run(Scenario(speed_kmh=280.0, control=True, seed=2,
+                          estimator_settings=EstimatorSettings(filter_gating=True),
+                          supervisor_settings=SupervisorSettings(supervisor=True)))
+    assert abs(robust.statistics['std_N'] / nominal.statistics['std_N'] - 1.0) < 0.01
+    samples = 3 * (nominal.statistics['steps'] + 1)
+    assert 0 < robust.statistics['gated_samples'] < 0.005 * samples         # chi2(1) tail 0.1 %, model mismatch
+    assert robust.statistics['passive_time_percent'] == 0.0 and robust.statistics['supervisor_transitions'] == 0
+    assert nominal.statistics['gated_samples'] == 0 and nominal.statistics['missing_samples'] == 0
+
+
+def test_a_bad_faults_file_is_one_line_exit_2(tool, tmp_path):
+    bad = tmp_path / 'bad.yaml'
+    bad.write_text('actuator:\n  - {kind: saturation, limit_N: -3.0}\n')
+    completed = tool('panto', 'simulate', '--faults', str(bad), '--no-plot', cwd=tmp_path)
+    assert completed.returncode == 2
+    assert completed.stderr.strip().splitlines() == [
+        f'panto simulate: error: {bad}: actuator[0]: limit_N=-3 N is outside the allowed range [0, 100000] N']
