@@ -37,8 +37,9 @@ def test_lockstep_graph_equals_offline_loop_with_every_fault(tmp_path):
     params = dict(SCENARIO, distance_m=40.0)
     node_params = {'plant': {'faults_file': str(path)}, 'sensors': {'faults_file': str(path)},
                    'estimator': {'filter_gating': True},
+                   # a tight displacement bound, so the supervisor switches back and forth in 0.48 s
                    'controller': {'faults_file': str(path), 'supervisor': True, 'supervisor_saturation_s': 0.02,
-                                  'supervisor_recover_s': 0.05}}
+                                  'supervisor_displacement_bound': 0.015, 'supervisor_recover_s': 0.02}}
     graph = Graph(params, node_params=node_params)
     try:
         assert graph.run(timeout_s=120.0), f'plant stopped at step {graph.plant.outputs.step}'
@@ -67,7 +68,8 @@ def test_lockstep_graph_equals_offline_loop_with_every_fault(tmp_path):
     # the faults did act, and both sides counted the same
     assert np.isnan(measured).any() and stats['missing_samples'] == estimator_counts['missing_samples'] > 0
     assert stats['gated_samples'] == estimator_counts['gated_samples'] > 0
-    assert stats['supervisor_transitions'] == len(supervisor.transitions)
+    assert stats['supervisor_transitions'] == len(supervisor.transitions) >= 2
+    assert [mode for _, mode, _ in supervisor.transitions][:2] == ['passive', 'active']
     assert stats['dropped_commands'] > 0 and stats['actuator_fault_steps'] > 0
     assert np.abs(offline.applied_force_N).max() <= 40.0                         # the saturation fault
     assert offline.applied_force_N[-1] == offline.applied_force_N[round(0.42 / 1e-3) + 1]   # lost at the last value
