@@ -49,6 +49,9 @@ def write_steps(recorder, steps):
         recorder.write_joint_state(topics.DISPLACEMENT, t, NAMES, s['x'])
         recorder.write_joint_state(topics.ESTIMATOR_STATE, t, NAMES, s['estimate'], s['v'])
         recorder.write_wrench_z(topics.ACTUATOR_FORCE, t, s['command'])
+        if k % 100 == 99:        # the plant's loop latency: one batch per 100 control instants
+            recorder.write_joint_state(topics.LOOP_LATENCY, t, [f'k_{j}' for j in range(k - 99, k + 1)],
+                                       np.full(100, 1e-3))
     last = stamps.time_ns_from_step(steps - 1, DT_NS)
     recorder.write(topics.DIAGNOSTICS, ros_convert.diagnostic_counts_msg(ros_convert.stamp_from_ns(last), 'estimator', {'dropped': 2}), last)
 
@@ -75,7 +78,7 @@ def test_round_trip_every_topic(run_file):
     t = np.arange(500, dtype=np.int64) * DT_NS
     values = [step_values(k) for k in range(500)]
     for name in TOPICS:
-        if name not in (topics.CONTROLLER_GAIN, topics.DIAGNOSTICS):
+        if name not in (topics.CONTROLLER_GAIN, topics.DIAGNOSTICS, topics.LOOP_LATENCY):
             np.testing.assert_array_equal(run[name]['t_ns'], t)
             np.testing.assert_array_equal(run[name]['log_time_ns'], t)
     state = run[topics.PANTOGRAPH_STATE]
