@@ -49,6 +49,7 @@ estimator:
     force_timeout_s: 1.0
 controller:
   ros__parameters:
+    controller: hinf
     gain_file: ''
     u_max: 100.0
     dx_max: 0.01

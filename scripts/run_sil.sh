@@ -11,7 +11,9 @@
 #   scripts/run_sil.sh [--line NAME] [--speed KMH] [--spans N] [--pantograph NAME] [--control on|off]
 #                      [--threshold on|off] [--seed N] [--mode lockstep|paced] [--rtf X] [--distance M]
 #                      [--control-period-steps M] [--catenary-stiffness N_PER_M] [--out runs/NAME.mcap] [--overwrite]
-#                      [--domain-id N] [--allow-supercritical] [--json]
+#                      [--domain-id N] [--allow-supercritical] [--controller SPEC] [--json]
+#   --controller SPEC: the controller node's plug-in (hinf, hinf-paper, lqr, pid, skyhook, scheduled,
+#                      passive, module:Class, path/to/file.py:Class or a panto.controllers entry point)
 #
 # Bad flags: one line on stderr, exit 2. A node that dies before the plant finishes stops the run
 # with that node's exit status (a refused parameter is 2). Without --domain-id a ROS domain nobody
@@ -24,7 +26,7 @@ prog=run_sil.sh
 die() { echo "$prog: error: $*" >&2; exit 2; }
 
 line=beijing_tianjin speed=280 spans=12 pantograph=dsa380 control=on threshold=off seed=0 mode=lockstep rtf=1
-distance=0 period=1 out='' domain='' json=0 overwrite=0 stiffness='' supercritical=false
+distance=0 period=1 out='' domain='' json=0 overwrite=0 stiffness='' supercritical=false controller=hinf
 recorder_idle_s=1.0 recorder_drain_s=10   # the recorder stops 1 s after the last loop message; give up after 10 s
 while [ $# -gt 0 ]; do
   flag=$1
@@ -32,8 +34,8 @@ while [ $# -gt 0 ]; do
     --json) json=1; shift; continue ;;
     --overwrite) overwrite=1; shift; continue ;;
     --allow-supercritical) supercritical=true; shift; continue ;;
-    --help|-h) sed -n '2,19p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
-    --line|--speed|--spans|--pantograph|--control|--threshold|--seed|--mode|--rtf|--distance|--out|--domain-id|--control-period-steps|--catenary-stiffness) ;;
+    --help|-h) sed -n '2,21p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
+    --line|--speed|--spans|--pantograph|--control|--threshold|--seed|--mode|--rtf|--distance|--out|--domain-id|--control-period-steps|--catenary-stiffness|--controller) ;;
     *) die "unknown flag '$flag' (see --help)" ;;
   esac
   [ $# -ge 2 ] || die "$flag needs a value"
@@ -42,7 +44,7 @@ while [ $# -gt 0 ]; do
     --line) line=$value ;; --speed) speed=$value ;; --spans) spans=$value ;; --pantograph) pantograph=$value ;;
     --control) control=$value ;; --threshold) threshold=$value ;; --seed) seed=$value ;; --mode) mode=$value ;;
     --rtf) rtf=$value ;; --distance) distance=$value ;; --out) out=$value ;; --domain-id) domain=$value ;;
-    --control-period-steps) period=$value ;; --catenary-stiffness) stiffness=$value ;;
+    --control-period-steps) period=$value ;; --catenary-stiffness) stiffness=$value ;; --controller) controller=$value ;;
   esac
 done
 case $control in on|off) ;; *) die "--control '$control' must be on or off" ;; esac
@@ -57,6 +59,8 @@ is_int "$spans" || die "--spans '$spans' is not a whole number"
 is_int "$seed" || die "--seed '$seed' is not a whole number"
 is_int "$period" || die "--control-period-steps '$period' is not a whole number"
 [ -z "$stiffness" ] || is_number "$stiffness" || die "--catenary-stiffness '$stiffness' is not a number (N/m)"
+[[ -n "$controller" && "$controller" != *[\'\"]* && "$controller" != *$'\n'* ]] \
+  || die "--controller '$controller' must be a non-empty spec without quotes"
 [ -z "$domain" ] || { is_int "$domain" && [ "$domain" -le 101 ]; } || die "--domain-id '$domain' must be a whole number in [0, 101]"
 partial=''
 if [ -n "$out" ]; then   # refuse before anything starts: a refused run never touches an existing file
@@ -110,6 +114,9 @@ cat > "$tmp/flags.yaml" <<YAML
     threshold: $(bool "$threshold")
     control_period_steps: $period
     catenary_stiffness: $(float "$stiffness")
+controller:
+  ros__parameters:
+    controller: '$controller'
 recorder:
   ros__parameters:
     mode: $mode

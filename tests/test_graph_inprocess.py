@@ -43,12 +43,49 @@ THRESHOLDED = {'threshold_u_s': 2.0, 'threshold_u_h': 15.0, 'threshold_u_l': -12
                'force_washout_cutoff': 0.25, 'threshold_decision_cutoff': 6.0}
 
 
-@pytest.mark.parametrize('period,threshold,gain_file', [(1, False, False), (4, False, False), (1, True, False),
-                                                      (1, False, True)],
-                         ids=['period1', 'period4', 'thresholded', 'gain_file'])
-def test_lockstep_graph_equals_offline_loop(period, threshold, gain_file, tmp_path):
+# A plug-in from a file that uses every channel of the observation (state, measurement, the
+# estimated contact force in estimator/state's effort, time and position) and is refused at some
+# instants (raises, NaN, a vector): both runs must apply the same passive force at the same instants.
+PLUGIN = """
+import math
+import numpy as np
+
+
+class Probe:
+    uses_measurements = True
+
+    def __init__(self, context):
+        self.c = 300.0
+        self.k_bar = context.catenary_stiffness_N_per_m
+
+    def reset(self):
+        self.calls = 0
+
+    def command(self, observation):
+        self.calls += 1
+        if self.calls % 97 == 0:
+            raise RuntimeError('planted failure')
+        if self.calls % 89 == 0:
+            return float('nan')
+        if self.calls % 83 == 0:
+            return np.array([1.0, 2.0])
+        deviation = observation.contact_force_N - 120.0
+        return (-self.c * observation.state[1] - 0.2 * deviation + 1e3 * (observation.measurement[0] - observation.state[0])
+                + math.sin(observation.position_m) + observation.time_s)
+"""
+
+
+@pytest.mark.parametrize('period,threshold,gain_file,plugin', [(1, False, False, False), (4, False, False, False),
+                                                             (1, True, False, False), (1, False, True, False),
+                                                             (1, False, False, True), (4, False, False, True)],
+                         ids=['period1', 'period4', 'thresholded', 'gain_file', 'plugin_file', 'plugin_file_period4'])
+def test_lockstep_graph_equals_offline_loop(period, threshold, gain_file, plugin, tmp_path):
     params = dict(SCENARIO, distance_m=40.0, control_period_steps=period, threshold=threshold)
     controller_params = dict(THRESHOLDED) if threshold else {}
+    if plugin:
+        (tmp_path / 'probe.py').write_text(PLUGIN)
+        controller_params['controller'] = f'{tmp_path / "probe.py"}:Probe'
+
     if gain_file:
         # a gain designed for u_max = 60 N: the file's bound, not the u_max parameter, saturates the force
         path = tmp_path / 'gain.yaml'
@@ -90,6 +127,10 @@ def test_lockstep_graph_equals_offline_loop(period, threshold, gain_file, tmp_pa
     if threshold:        # Eq. (25): only the two levels, and both of them
         assert set(np.unique(commands)) == {THRESHOLDED['threshold_u_h'], THRESHOLDED['threshold_u_l']}
     assert all(v == 0 for v in graph.plant.diag.counts.values())
+    if plugin:     # refused instants: counted alike in both, and the run went on
+        refusals = offline_result.statistics['controller_refusals']
+        assert refusals == len(control_steps) // 97 + len(control_steps) // 89 + len(control_steps) // 83 > 0
+        assert controller.diag.counts['controller_refusals'] == controller.host.refusals == refusals
 
 
 def test_closed_loop_reduces_contact_force_deviation():

@@ -6,6 +6,14 @@ the offline loop); it is published once on ``controller/gain`` (TRANSIENT_LOCAL)
 ``estimator/state`` stamped t_k is answered by one ``controller/actuator_force`` stamped t_k.
 ``control: false`` answers 0 N (passive, loop closed).
 
+The law is the ``controller`` plug-in (``panto_controller.plugin``; default ``hinf``, the stock
+law on that gain), built from the same :class:`~panto_controller.plugin.ControllerContext` as
+offline and hosted by the same :class:`~panto_controller.plugin.ControllerHost`: a refused command
+(raised, not a finite scalar) is answered with the passive force, counted as
+``controller_refusals`` and logged once. The observation's contact force is the ``effort`` entry
+of the collector in ``estimator/state``; a plug-in with ``uses_measurements`` gets y_k from
+``sensors/displacement`` (the estimate waits for the measurement of the same stamp).
+
 Stale inputs (:class:`~panto_controller.watchdog.StaleWatchdog`, on simulated time read from
 ``/clock``): after ``stale_after_periods`` control instants without an estimate the controller
 answers every further control instant with the passive force (0 N, or u_l with thresholding)
@@ -17,8 +25,12 @@ import sys
 import numpy as np
 from rclpy.node import Node
 
-from panto_controller.control_law import ControlLaw, ControllerSettings, select_gain
+from panto_controller.control_law import ControllerSettings, select_gain
+from panto_controller.design import build_design_model
+from panto_controller.plugin import DEFAULT_CONTROLLER, ControllerContext, ControllerHost, observation
+from panto_controller.stiffness_fit import load_stiffness_yaml
 from panto_controller.watchdog import StaleWatchdog
+from panto_msgs_py.config import config_dir
 from panto_msgs_py.errors import PantoInputError
 from panto_msgs_py import cdr, convert, ros_convert, stamps, topics
 from panto_msgs_py.ros_clock import default_use_sim_time, StampClock
@@ -34,6 +46,9 @@ from panto_msgs_py.param_schema import param_field
 class ControllerParameters(ScenarioParameters, ControllerSettings):
     """Parameters of the ``controller`` node: the scenario, :class:`ControllerSettings` and the node's own."""
 
+    controller: str = param_field(DEFAULT_CONTROLLER, 'controller plug-in: a built-in (hinf, hinf-paper, lqr, pid, '
+                                  'skyhook, scheduled, passive), module:Class, path/to/file.py:Class or a '
+                                  'panto.controllers entry point', read_only=True)
     gain_file: str = param_field('', 'YAML gain file (panto design controller); empty = synthesise at start-up',
                                  read_only=True)
     threshold_u_s: float = param_field(0.0, 'Eq. (25) switching threshold u_s', 'N', -1e5, 1e5, read_only=True)
@@ -58,7 +73,7 @@ class ControllerNode(Node):
         self.dt_ns = check_dt_ns(p)
         self.control_dt_ns = self.dt_ns * p.control_period_steps
         pantograph = p.load_pantograph()
-        self.gain = self.law = None
+        self.gain = self.host = None
         if p.control:
             if not p.gain_file and not p.catenary_stiffness > 0.0:
                 raise PantoInputError('catenary_stiffness is required to synthesise the gain: k_bar of the line in '
@@ -66,22 +81,35 @@ class ControllerNode(Node):
             self.gain = select_gain(p, pantograph, catenary_stiffness_N_per_m=p.catenary_stiffness,
                                     gain_file=p.gain_file)
             thresholds = (p.threshold_u_s, p.threshold_u_h, p.threshold_u_l) if p.threshold else None
-            self.law = ControlLaw(self.gain, p, p.control_dt_s, thresholds=thresholds)
-            self.law_state = self.law.initial_state()
-        self.passive_force_N = self.law.passive_force_N if self.law is not None else 0.0
+            fit = stored_line_fit(p.line)
+            span = fit.span_m if fit is not None else float('nan')
+            context = ControllerContext(
+                dt_s=p.dt, control_dt_s=p.control_dt_s, pantograph=pantograph,
+                design_model=build_design_model(pantograph, p.catenary_stiffness, p.dx_max),
+                catenary_stiffness_N_per_m=float(p.catenary_stiffness), stiffness_fit=fit, speed_kmh=p.speed,
+                start_position_m=0.5 * span, span_m=span, seed=p.seed, settings=ControllerSettings(
+                    **{name: getattr(p, name) for name in ControllerSettings.__dataclass_fields__}),
+                uplift_force_N=pantograph.uplift_force(p.speed), gain=self.gain, thresholds_N=thresholds)
+            self.host = ControllerHost(p.controller, context, log=self.get_logger().error)
+            self.start_position_m, self.speed_m_per_s = context.start_position_m, p.speed / 3.6
+        self.passive_force_N = self.host.passive_force_N if self.host is not None else 0.0
         self.names = topics.joint_names(pantograph.mass_count)
         self.watchdog = StaleWatchdog(self.control_dt_ns, p.stale_after_periods)
         self.commands = 0
-        self.diag = Diagnostics(self, ('malformed_estimates', 'late_estimates', 'stale_commands', 'stale_episodes'))
+        self.diag = Diagnostics(self, ('malformed_estimates', 'late_estimates', 'stale_commands', 'stale_episodes',
+                                       'controller_refusals'))
+        self._measurements = {}         # t_ns -> y_k, for a plug-in with uses_measurements
+        self._waiting = None            # (t_ns, x_hat, contact force) waiting for y_k
         spec = topics.TOPICS[topics.ACTUATOR_FORCE]
         self._pub = self.create_publisher(msg_class(spec), topics.ACTUATOR_FORCE, qos_profile(spec))
         self._u_codec = cdr.WrenchZCodec(topics.ACTUATOR_FRAME)             # raw CDR in and out
-        self._x_codec = cdr.JointStateCodec(self.names, velocity=True)
+        self._x_codec = cdr.JointStateCodec(self.names, velocity=True, effort=True)
+        self._y_codec = cdr.JointStateCodec(self.names)
         # its own /clock subscription (the watchdog) sets the node's clock: rclpy's second one would be waste
         self.sim_clock = StampClock(self)
         spec = topics.TOPICS[topics.CONTROLLER_GAIN]
         self._gain_pub = self.create_publisher(msg_class(spec), topics.CONTROLLER_GAIN, qos_profile(spec))
-        if self.gain is not None:
+        if self.host is not None and self.host.is_stock:
             self._gain_pub.publish(ros_convert.gain_msg(self.gain.K, self.gain.gamma))
             self.get_logger().info(f'gain K = {np.round(self.gain.K, 3).tolist()}, gamma = {self.gain.gamma:.4g} '
                                    f'({self.gain.source}), |u| <= {self.gain.u_max_N:g} N')
@@ -90,6 +118,10 @@ class ControllerNode(Node):
         spec = topics.TOPICS[topics.ESTIMATOR_STATE]
         self.create_subscription(msg_class(spec), topics.ESTIMATOR_STATE, self._on_estimate, qos_profile(spec),
                                  raw=True)
+        if self.host is not None and self.host.uses_measurements:
+            spec = topics.TOPICS[topics.DISPLACEMENT]
+            self.create_subscription(msg_class(spec), topics.DISPLACEMENT, self._on_measurement, qos_profile(spec),
+                                     raw=True)
 
     def _answer(self, t_ns, force):
         self._pub.publish(self._u_codec.encode(t_ns, force))
@@ -99,13 +131,14 @@ class ControllerNode(Node):
     def _on_estimate(self, data):
         decoded = self._x_codec.decode(data)
         if decoded is not None:
-            (t_ns, position, velocity), reason = decoded, None
+            (t_ns, position, velocity, effort), reason = decoded, None
         else:
             try:
                 msg = deserialize(data, topics.ESTIMATOR_STATE)
                 reason = convert.check_joint_state(msg, topics.ESTIMATOR_STATE, expected_names=self.names,
                                                    require_velocity=True)
                 t_ns, position, velocity = stamps.ns_from_stamp(msg.header.stamp), msg.position, msg.velocity
+                effort = msg.effort if len(msg.effort) else (float('nan'),)     # no force estimate sent
             except Exception as error:        # noqa: BLE001
                 reason = f'{topics.ESTIMATOR_STATE}: {error}'
         if reason:
@@ -119,13 +152,42 @@ class ControllerNode(Node):
         if verdict == 'resumed':
             self.diag.message = ''
             self.get_logger().warning(f'estimates are back at t = {t_ns * 1e-9:.6f} s: feedback resumed')
-        if self.law is None:
+        if self.host is None:
             self._answer(t_ns, 0.0)
             return
         x_hat = np.empty(2 * len(self.names))
         x_hat[0::2] = position
         x_hat[1::2] = velocity
-        force, self.law_state = self.law.command(self.law_state, x_hat)
+        self._waiting = (t_ns, x_hat, float(effort[0]))
+        self._command_when_ready()
+
+    def _on_measurement(self, data):
+        decoded = self._y_codec.decode(data)
+        if decoded is None:
+            return                            # the estimator counts malformed measurements
+        t_ns, y = decoded[0], decoded[1]
+        if len(self._measurements) >= 64:     # bounded: a lost estimate must not keep measurements for ever
+            self._measurements.pop(min(self._measurements))
+        self._measurements[t_ns] = y
+        self._command_when_ready()
+
+    def _command_when_ready(self):
+        if self._waiting is None:
+            return
+        t_ns, x_hat, contact_force = self._waiting
+        measurement = None
+        if self.host.uses_measurements:
+            if t_ns not in self._measurements:
+                return                        # y_k is on its way (no cross-topic ordering)
+            measurement = self._measurements.pop(t_ns)
+            for old in [t for t in self._measurements if t < t_ns]:
+                del self._measurements[old]
+        self._waiting = None
+        refusals = self.host.refusals
+        force = self.host.command(observation(t_ns, self.start_position_m, self.speed_m_per_s, x_hat, measurement,
+                                              contact_force, t_ns // self.control_dt_ns))
+        if self.host.refusals != refusals:
+            self.diag.count('controller_refusals')
         self._answer(t_ns, force)
 
     def _on_clock(self, data):
@@ -152,6 +214,12 @@ class ControllerNode(Node):
     def finish(self):
         self.diag.publish()
         say(self, f'{self.commands} commands; {self.diag.summary()}')
+
+
+def stored_line_fit(line):
+    """The stored Eq. (9) fit config/stiffness/<line>.yaml (what the offline run uses for the same line), or None."""
+    path = config_dir() / 'stiffness' / f'{line}.yaml'
+    return load_stiffness_yaml(path).fit if '/' not in str(line) and path.is_file() else None
 
 
 def main(args=None):

@@ -54,10 +54,25 @@ class PantographEstimator:
             initial_variance=settings.filter_initial_variance, alpha=settings.filter_alpha,
             disturbance_variance_N2=settings.filter_disturbance_variance)
         self.filter = FadingKalmanFilter(model)
+        self.uplift_force_N = float(uplift_force_N)
+        self.catenary_stiffness_N_per_m = float(catenary_stiffness_N_per_m)
 
     def step(self, measurement, previous_force_N):
         """x_hat_k = [x1, x1', ..., xn, xn'] from y_k and the force u_{k-1} applied over the last period."""
         return self.filter.step(measurement, [previous_force_N])
+
+    @property
+    def contact_force_estimate_N(self):
+        """F_hat_k = F_l + k_bar x1 + d of the filter model (N, positive pressing on the wire).
+
+        Eq. (11)'s catenary spring k_bar on the collector carries F_l at the operating point, so in
+        deviation coordinates the spring force is F_l + k_bar x1; the disturbance state d (module
+        notes of ``fading_kalman``) is the rest of the contact force (0 in the paper's 2n-state model).
+        """
+        x = self.filter.state.x
+        disturbance = self.filter.disturbance_estimate_N
+        return self.uplift_force_N + self.catenary_stiffness_N_per_m * float(x[0]) + (
+            disturbance if disturbance is not None else 0.0)
 
     def prepare(self, previous_force_N):
         """Predict with u_{k-1} before y_k arrives (the node does it while the plant steps); same numbers."""

@@ -5,7 +5,9 @@ stamped t_{k-1} = t_k - control period; u_{-1} = 0 N at t_0), paired by stamp
 (:class:`~panto_estimator.input_pairing.InputPairing`): no cross-topic ordering is assumed. If
 u_{k-1} never comes (the plant then applied its 0 N fallback), the filter uses 0 N after
 ``force_timeout_s`` of wall clock, or at once when a newer command shows it is lost (counted as
-``missing_commands``). ``estimator/state``: positions and velocities, stamped t_k. The prediction
+``missing_commands``). ``estimator/state``: positions and velocities, stamped t_k, and in
+``effort`` the estimated contact force on the collector's entry (N, ``PantographEstimator.contact_force_estimate_N``;
+the other entries 0), which the controller's plug-ins observe. The prediction
 with u_{k-1} runs as soon as u_{k-1} is there (while the plant steps), so y_k's arrival only waits
 for Eq. (17): same operations, same numbers. k_bar (``catenary_stiffness``) is an input: design
 data of the line (``panto design stiffness --mean-only``), never computed here.
@@ -68,7 +70,8 @@ class EstimatorNode(Node):
         # raw CDR in and out (panto_msgs_py.cdr); typed only for what the codecs do not take
         self._y_codec = cdr.JointStateCodec(self.names)
         self._u_codec = cdr.WrenchZCodec(topics.ACTUATOR_FRAME)
-        self._x_codec = cdr.JointStateCodec(self.names, velocity=True)
+        self._x_codec = cdr.JointStateCodec(self.names, velocity=True, effort=True)
+        self._effort = np.zeros(len(self.names))
         self.sim_clock = StampClock(self)     # sim time from the inputs' stamps, not from /clock
         spec = topics.TOPICS[topics.DISPLACEMENT]
         self.create_subscription(msg_class(spec), topics.DISPLACEMENT, self._on_measurement, qos_profile(spec),
@@ -129,7 +132,8 @@ class EstimatorNode(Node):
                 self.diag.count('missing_commands', f'no command stamped {step.t_ns - self.control_dt_ns} ns for the '
                                                     f'measurement at {step.t_ns} ns: using 0 N (the plant fallback)')
             estimate = self.stage.step(step.measurement, step.previous_force_N)
-            self._pub.publish(self._x_codec.encode(step.t_ns, estimate[0::2], estimate[1::2]))
+            self._effort[0] = self.stage.contact_force_estimate_N
+            self._pub.publish(self._x_codec.encode(step.t_ns, estimate[0::2], estimate[1::2], self._effort))
             self.estimates += 1
 
     def finish(self):

@@ -225,22 +225,26 @@ def encode_float64_multi_array(dims, data, data_offset=0):
 # ------------------------------------------------------------------------------------- codecs
 
 class JointStateCodec(_Encoder):
-    """``sensor_msgs/JointState`` with these ``names``, frame id '', position (and velocity), no effort."""
+    """``sensor_msgs/JointState`` with these ``names``, frame id '', position (and velocity, and effort)."""
 
-    def __init__(self, names, velocity=False):
+    def __init__(self, names, velocity=False, effort=False):
         self.count = len(names)
         self.velocity = velocity
-        encoder = _joint_state('', tuple(map(str, names)), self.count, self.count if velocity else 0, 0)
+        self.effort = effort
+        encoder = _joint_state('', tuple(map(str, names)), self.count, self.count if velocity else 0,
+                               self.count if effort else 0)
         self.__dict__.update(encoder.__dict__)
         self._unpack = struct.Struct(f'<{self.count}d').unpack_from
 
-    def encode(self, t_ns, position, velocity=None):
-        """The payload stamped ``t_ns`` (position, and velocity when the codec has it, as float64)."""
-        return self.encode_blocks(t_ns, (position, velocity))
+    def encode(self, t_ns, position, velocity=None, effort=None):
+        """The payload stamped ``t_ns`` (position, and velocity / effort when the codec has them, as float64)."""
+        blocks = [position] + ([velocity] if self.velocity else []) + ([effort] if self.effort else [])
+        return self.encode_blocks(t_ns, blocks)
 
     def decode(self, data):
-        """``(t_ns, position, velocity)`` (float64 arrays; velocity None without) or None (not this layout,
-        or a value that is not finite: decode it typed for the reason)."""
+        """``(t_ns, position, velocity)`` (float64 arrays; velocity None without), with ``effort`` appended
+        when the codec has it, or None (not this layout, or a value that is not finite: decode it
+        typed for the reason)."""
         if not self._matches(data):
             return None
         values = []
@@ -250,7 +254,7 @@ class JointStateCodec(_Encoder):
                 return None
             values.append(np.array(block))
         if not self.velocity:
-            values.append(None)
+            values.insert(1, None)
         return (self.stamp_ns(data), *values)
 
 

@@ -90,3 +90,23 @@ def test_writers_give_the_builders_messages():
                     ros_convert.joint_state_from_arrays(ros_convert.stamp_from_ns(2), NAMES, position, velocity))   # the stamp counts
     with pytest.raises(ValueError, match='position has 2 entries for 3 names'):
         writer.fill(0, [1.0, 2.0], velocity)
+
+
+def test_joint_state_codec_with_effort_both_ways():
+    """estimator/state carries the contact-force estimate in effort: the same bytes as the MCAP encoder,
+    rclpy reads them, and the codec reads rclpy's serialisation back exactly."""
+    from rclpy.serialization import deserialize_message
+    from sensor_msgs.msg import JointState
+    codec = JointStateCodec(NAMES, velocity=True, effort=True)
+    position, speed, effort = np.array([0.1, 0.2, 0.3]), np.array([-1.0, 2.5, 1e-17]), np.array([151.25, 0.0, 0.0])
+    data = codec.encode(T_NS, position, speed, effort)
+    assert data == cdr.encode_joint_state(T_NS, NAMES, position, speed, effort)
+    msg = deserialize_message(data, JointState)
+    assert list(msg.effort) == list(effort) and list(msg.velocity) == list(speed)
+    for payload in (data, _typed(ros_convert.joint_state_from_arrays(ros_convert.stamp_from_ns(T_NS), NAMES, position,
+                                                                     speed, effort))):
+        t_ns, got_position, got_velocity, got_effort = codec.decode(payload)
+        assert t_ns == T_NS and np.array_equal(got_position, position) and np.array_equal(got_velocity, speed)
+        assert got_effort.tobytes() == effort.tobytes()
+    # the layout without effort is not this one (the controller then reads it typed)
+    assert codec.decode(JointStateCodec(NAMES, velocity=True).encode(T_NS, position, speed)) is None

@@ -110,6 +110,9 @@ def add_scenario_arguments(parser):
     parser.add_argument('--threshold', type=_on_off, default=False, metavar='on|off',
                         help='thresholded actuation, Eq. (25) (needs --control on)')
     parser.add_argument('--seed', type=_whole_number, default=defaults.seed, help='seed of the sensor noise')
+    parser.add_argument('--controller', default=defaults.controller, metavar='SPEC',
+                        help='controller plug-in with --control on: hinf (default), hinf-paper, lqr, pid, skyhook, '
+                             'scheduled, passive, module:Class, path/to/file.py:Class or a panto.controllers entry point')
     parser.add_argument('--gain', default='', help='gain YAML from `panto design controller` (default: designed now)')
     parser.add_argument('--catenary-stiffness', type=_float, default=None,
                         help='k_bar, N/m (default: the span mean of the line\'s Eq. (9) fit)')
@@ -129,6 +132,7 @@ def scenario_from_arguments(args):
                     dt_s=args.dt, element_length_m=args.element_length, unevenness=args.unevenness,
                     presag_per_mille=args.presag_per_mille, seed=args.seed, control=args.control,
                     threshold=args.threshold, control_period_steps=args.control_period_steps, actuator=args.actuator,
+                    controller=args.controller,
                     analysis_spans=args.analysis_spans, gain_file=args.gain,
                     catenary_stiffness_N_per_m=args.catenary_stiffness, allow_supercritical=args.allow_supercritical,
                     distance_m=args.distance)

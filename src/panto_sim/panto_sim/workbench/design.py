@@ -103,11 +103,18 @@ def stored_stiffness(line):
 
 
 @functools.lru_cache(maxsize=32)
-def _stiffness_of(line):
+def _fit_of(line):
     fit = stored_stiffness(line)
-    if fit is None:
-        fit = fit_catenary_stiffness(stiffness_fit_plant(line))
-    return float(fit.mean_stiffness)
+    return fit if fit is not None else fit_catenary_stiffness(stiffness_fit_plant(line))
+
+
+def _stiffness_of(line):
+    return float(_fit_of(line).mean_stiffness)
+
+
+def scenario_stiffness_fit(scenario):
+    """The Eq. (9) fit k(s) of the scenario's line: the stored one when it matches the line, else fitted once."""
+    return _fit_of(scenario_line(scenario))
 
 
 def catenary_stiffness(scenario):

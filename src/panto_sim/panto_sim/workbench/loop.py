@@ -8,15 +8,18 @@ tests/test_graph_inprocess.py).
 At control step k (plant step k * m, m = ``control_period_steps``):
     y_k     = x_k + v_k                          (SensorStage, seeded)
     x_hat_k = filter(y_k, u_{k-1})               (PantographEstimator, Eqs. 13-20)
-    u_k     = ControlLaw(x_hat_k)                (state feedback, washouts, saturation, Eq. 25)
+    u_k     = controller(Observation_k)          (the ``controller`` plug-in; default ``hinf``: the stock
+                                                  ControlLaw, state feedback, washouts, saturation, Eq. 25)
 and u_k is held on the last mass over the next m plant steps. With ``control`` off the sensors and
 the estimator still run (so the estimator's accuracy can be judged) but u = 0: the passive pantograph.
 """
 import dataclasses
+import sys
 import typing
 
 from panto_controller.actuation import derive_thresholds
-from panto_controller.control_law import ControlLaw
+from panto_controller.design import build_design_model
+from panto_controller.plugin import ControllerContext, ControllerHost, observation
 from panto_estimator.estimator import PantographEstimator
 from panto_msgs_py.errors import PantoInputError
 from panto_msgs_py.pantograph import load_pantograph
@@ -26,39 +29,50 @@ from panto_sim.lockstep import last_step
 from panto_sim.offline import RunResult, simulate
 from panto_sim.plant import PlantDivergedError
 from panto_sim.sensors import SensorStage
-from panto_sim.workbench.design import build_plant, catenary_stiffness, check_scenario_limits, scenario_gain
+from panto_sim.workbench.design import (build_plant, catenary_stiffness, check_scenario_limits, scenario_gain,
+                                        scenario_stiffness_fit)
 from panto_sim.workbench.scenario import parse_actuator
 
 
 class ClosedLoop:
-    """Sensors -> estimator -> control law, called once per plant step by :func:`panto_sim.offline.simulate`.
+    """Sensors -> estimator -> controller, called once per plant step by :func:`panto_sim.offline.simulate`.
 
-    ``last_estimate`` / ``last_measurement`` hold x_hat_k and y_k at a control step and are None
-    between control steps (the runner records them where they were made).
+    ``last_estimate`` / ``last_measurement`` / ``last_contact_force_N`` hold x_hat_k, y_k and the
+    estimated contact force at a control step and are None between control steps (the runner
+    records them where they were made). ``host``: a :class:`~panto_controller.plugin.ControllerHost`,
+    or None (passive, u = 0).
     """
 
-    def __init__(self, *, sensors, estimator, law, control_period_steps):
+    def __init__(self, *, sensors, estimator, host, control_period_steps, dt_s, start_position_m, speed_m_per_s):
         self.sensors = sensors
         self.estimator = estimator
-        self.law = law
+        self.host = host
         self.period = int(control_period_steps)
-        self.law_state = law.initial_state() if law is not None else None
+        self.dt_ns = int(round(dt_s * 1e9))           # the stamps of the node graph: t_k = k * dt_ns
+        self.start_position_m = start_position_m
+        self.speed_m_per_s = speed_m_per_s
         self.held_force_N = 0.0
         self.last_estimate = None
         self.last_measurement = None
+        self.last_contact_force_N = None
 
     def command(self, outputs):
         if outputs.step % self.period:
-            self.last_estimate = self.last_measurement = None
+            self.last_estimate = self.last_measurement = self.last_contact_force_N = None
             return self.held_force_N
         measurement = self.sensors.measure(outputs.pantograph_displacement_m)
         estimate = self.estimator.step(measurement, self.held_force_N)
-        if self.law is None:
+        contact_force = self.estimator.contact_force_estimate_N
+        if self.host is None:
             force = 0.0
         else:
-            force, self.law_state = self.law.command(self.law_state, estimate)
+            force = self.host.command(observation(outputs.step * self.dt_ns, self.start_position_m,
+                                                  self.speed_m_per_s, estimate,
+                                                  measurement if self.host.uses_measurements else None, contact_force,
+                                                  outputs.step // self.period))
         self.last_measurement = measurement
         self.last_estimate = estimate
+        self.last_contact_force_N = contact_force
         self.held_force_N = float(force)
         return self.held_force_N
 
@@ -77,18 +91,37 @@ class Result:
     warnings: tuple = ()         # one line each (e.g. a speed above 70 % of the wave speed)
 
 
-def build_loop(scenario, plant, k_bar, gain, thresholds):
+def _warn(line):
+    print(f'panto: warning: {line}', file=sys.stderr)
+
+
+def controller_context(scenario, model, plant, k_bar, gain, thresholds):
+    """The :class:`~panto_controller.plugin.ControllerContext` of ``scenario`` (what the controller node builds too)."""
+    fit = scenario_stiffness_fit(scenario)
+    span = fit.span_m if fit is not None else float('nan')
+    return ControllerContext(
+        dt_s=scenario.dt_s, control_dt_s=scenario.control_dt_s, pantograph=model,
+        design_model=build_design_model(model, k_bar, scenario.controller_settings.dx_max),
+        catenary_stiffness_N_per_m=k_bar, stiffness_fit=fit, speed_kmh=scenario.speed_kmh,
+        start_position_m=0.5 * span, span_m=span, seed=scenario.seed, settings=scenario.controller_settings,
+        uplift_force_N=plant.uplift_force_N, gain=gain, thresholds_N=thresholds)
+
+
+def build_loop(scenario, plant, k_bar, gain, thresholds, log=_warn):
     """The :class:`ClosedLoop` of ``scenario`` on ``plant`` (the model pantograph may differ from the plant's)."""
     model = load_pantograph(scenario.model_pantograph) if scenario.model_pantograph else plant.pantograph
     control_dt = scenario.control_dt_s
-    law = None
-    if gain is not None:
-        law = ControlLaw(gain, scenario.controller_settings, control_dt, thresholds=thresholds)
+    host, start = None, float('nan')
+    if scenario.control:
+        context = controller_context(scenario, model, plant, k_bar, gain, thresholds)
+        host, start = ControllerHost(scenario.controller, context, log=log), context.start_position_m
     return ClosedLoop(
         sensors=SensorStage(scenario.sensor_settings, model.mass_count, scenario.seed),
         estimator=PantographEstimator(scenario.estimator_settings, model, uplift_force_N=plant.uplift_force_N,
                                       control_dt_s=control_dt, catenary_stiffness_N_per_m=k_bar),
-        law=law, control_period_steps=scenario.control_period_steps)
+        host=host, control_period_steps=scenario.control_period_steps, dt_s=scenario.dt_s,
+        start_position_m=start,
+        speed_m_per_s=scenario.speed_kmh / 3.6)
 
 
 def build_actuator(scenario, plant):
@@ -159,6 +192,10 @@ def run(scenario, *, progress=False, on_step=None, plant=None, mcap_writer=None)
     finally:
         if writer is not None:
             writer.close(status)
-    return Result(scenario=scenario, statistics=statistics_of(scenario, series, gain, k_bar, plant), series=series,
+    statistics = statistics_of(scenario, series, gain if loop.host is not None and loop.host.is_stock else None,
+                               k_bar, plant)
+    if loop.host is not None:
+        statistics.update({'controller': scenario.controller, 'controller_refusals': loop.host.refusals})
+    return Result(scenario=scenario, statistics=statistics, series=series,
                   gain=gain, thresholds_N=thresholds, catenary_stiffness_N_per_m=k_bar, plant=plant,
                   warnings=warnings)

@@ -146,7 +146,9 @@ class McapRunWriter:
         if estimate is not None:
             r.write_joint_state(T.DISPLACEMENT, t, self.joint_names, control_loop.last_measurement)
             estimate = np.asarray(estimate, dtype=float)
-            r.write_joint_state(T.ESTIMATOR_STATE, t, self.joint_names, estimate[0::2], estimate[1::2])
+            effort = np.zeros(len(self.joint_names))     # as the estimator node: the force estimate on the collector
+            effort[0] = control_loop.last_contact_force_N
+            r.write_joint_state(T.ESTIMATOR_STATE, t, self.joint_names, estimate[0::2], estimate[1::2], effort)
         r.write_wrench_z(T.ACTUATOR_FORCE, t, commanded)
         self.steps_written += 1
 

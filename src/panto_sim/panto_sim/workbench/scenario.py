@@ -14,6 +14,7 @@ import dataclasses
 import typing
 
 from panto_controller.control_law import ControllerSettings
+from panto_controller.plugin import DEFAULT_CONTROLLER, load_controller_class
 from panto_estimator.estimator import EstimatorSettings
 from panto_msgs_py.errors import PantoInputError, require_range
 from panto_msgs_py.param_schema import from_mapping, parameter_specs
@@ -74,6 +75,7 @@ class Scenario:
     presag_per_mille: typing.Optional[float] = None   # overrides the line file's contact-wire pre-sag
     seed: int = 0                                     # sensor noise: first child of SeedSequence(seed)
     control: bool = False
+    controller: str = DEFAULT_CONTROLLER              # built-in name, module:Class, file.py:Class or entry point
     threshold: bool = False                           # Eq. (25); needs control
     thresholds_N: typing.Optional[tuple] = None       # (u_s, u_h, u_l); None = derived from an unprocessed run
     control_period_steps: int = 1                     # plant steps per control period (multi-rate)
@@ -110,6 +112,7 @@ class Scenario:
                                require_range('presag_per_mille', self.presag_per_mille, 0.0, 20.0))
         object.__setattr__(self, 'seed', _whole('seed', self.seed, 0, 2 ** 63 - 1))
         _flag('control', self.control)
+        load_controller_class(self.controller)        # an unknown spec is one line, before any run
         _flag('threshold', self.threshold)
         _flag('allow_supercritical', self.allow_supercritical)
         if self.threshold and not self.control:
@@ -192,6 +195,7 @@ class Scenario:
             dt_s=p.get('dt', DEFAULT_DT_S), element_length_m=p.get('element_length', DEFAULT_ELEMENT_LENGTH_M),
             unevenness=(amplitude, wavelength) if amplitude > 0.0 else None,
             seed=p.get('seed', 0), control=bool(p.get('control', True)), threshold=threshold,
+            controller=p.get('controller', DEFAULT_CONTROLLER),
             thresholds_N=(p.get('threshold_u_s', 0.0), p.get('threshold_u_h', 20.0), p.get('threshold_u_l', -20.0))
             if threshold else None,
             control_period_steps=p.get('control_period_steps', 1), actuator=actuator,
