@@ -91,3 +91,33 @@ def test_recording_holds_every_step_and_the_report_equals_the_plant(tmp_path):
     assert recorded['steps'] == steps
     for key in ('std_N', 'mean_force_N', 'stat_max_N', 'actual_min_N'):
         assert recorded['statistics'][key] == pytest.approx(summary['statistics'][key], rel=0, abs=1e-9), key
+
+
+PLUGIN = '''
+class Damper:
+    def __init__(self, context):
+        self.c = 150.0
+        self.u_max = context.settings.u_max
+    def reset(self):
+        pass
+    def command(self, observation):
+        u = -self.c * observation.state[1] - 0.1 * (observation.contact_force_N - 150.0)
+        return max(-self.u_max, min(self.u_max, u))
+'''
+
+
+def test_controller_plugin_from_a_file_runs_in_the_graph_as_offline(tmp_path):
+    """--controller FILE.py:Class: the controller node hosts the plug-in; the plant's statistics equal
+    the offline run of the same scenario (k_bar may differ in the last ulp between processes)."""
+    from panto_sim.workbench import Scenario, run
+    path = tmp_path / 'damper.py'
+    path.write_text(PLUGIN)
+    rc, out, err = _finish(_start(*FLAGS, '--controller', f'{path}:Damper', '--json'))
+    assert rc == 0, err[-2000:]
+    summary = json.loads(out.strip().splitlines()[-1])
+    offline = run(Scenario(speed_kmh=300.0, spans=4, distance_m=100.0, seed=3, control=True,
+                           controller=f'{path}:Damper')).statistics
+    for key in ('std_N', 'mean_force_N', 'actual_max_N', 'actual_min_N', 'stat_max_N'):
+        assert summary['statistics'][key] == pytest.approx(offline[key], rel=1e-9, abs=1e-9), key
+    rc, out, err = _finish(_start(*FLAGS, '--controller', 'nope'), timeout=60)
+    assert (rc, out) == (2, '') and "controller: error: controller='nope': unknown" in err

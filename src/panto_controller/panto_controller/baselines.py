@@ -6,6 +6,7 @@ none was tuned on the simulation it is judged on. The state-feedback ones (``hin
 ``lqr``, ``scheduled``) run through :class:`~panto_controller.control_law.ControlLaw`'s washouts,
 saturation and Eq. (25); ``pid`` and ``skyhook`` saturate at u_max.
 """
+import functools
 import math
 
 import numpy as np
@@ -24,6 +25,12 @@ SCHEDULE_CONSTANT_TOLERANCE = 0.01
 SKYHOOK_DAMPING_RATIO = 0.7
 #: ``pid``: the derivative acts up to the EN 50318 band edge of the contact force.
 PID_DERIVATIVE_BAND_HZ = 20.0
+
+
+@functools.lru_cache(maxsize=64)
+def _hinf_gain(settings, pantograph, k):
+    """The H-infinity gain at stiffness ``k`` (cached: every run of a campaign schedules the same grid)."""
+    return select_gain(settings, pantograph, catenary_stiffness_N_per_m=k).K
 
 
 def _clip(force, bound):
@@ -226,8 +233,7 @@ class ScheduledHinfController:
         self.fit = fit
         self.stiffnesses = np.linspace(low, high, SCHEDULE_POINTS)
         settings = context.settings
-        self.gains = np.array([select_gain(settings, context.pantograph, catenary_stiffness_N_per_m=float(k)).K
-                               for k in self.stiffnesses])
+        self.gains = np.array([_hinf_gain(settings, context.pantograph, float(k)) for k in self.stiffnesses])
         self.feedback = StateFeedbackActuation(K=tuple(self.gains[0]), u_max_N=settings.u_max,
                                                washout_cutoff_Hz=settings.washout_cutoff)
         # the force washout and Eq. (25) of ControlLaw, on the scheduled force

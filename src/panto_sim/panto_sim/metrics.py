@@ -156,10 +156,22 @@ def en50318_statistics(position_m, contact_force_N, support_uplift_m, support_po
     return {key: stats[key] for key in STATISTIC_KEYS}
 
 
+def window_stds(position_m, signal, sample_rate_hz, windows, cutoff_hz=FORCE_BAND_HZ):
+    """The 0-20 Hz sigma of ``signal`` (contact force, collector acceleration) in each of ``windows``
+    (e.g. :func:`span_windows`), low-passed over the whole record first; nan for a window of < 10 samples.
+
+    Two runs over the same positions give sigmas of the same windows, so a reduction can be taken
+    window by window (the mean and spread of the 2-span reductions, not only one window's).
+    """
+    filtered = lowpass(signal, sample_rate_hz, cutoff_hz)
+    masks = (inside(position_m, w) for w in windows)
+    return [float(filtered[mask].std()) if mask.sum() >= 10 else float('nan') for mask in masks]
+
+
 def window_std_range(position_m, contact_force_N, sample_rate_hz, windows, cutoff_hz=FORCE_BAND_HZ):
     """[min, max] of the 0-20 Hz contact-force sigma over ``windows`` ([nan, nan] when there are none)."""
-    filtered = lowpass(contact_force_N, sample_rate_hz, cutoff_hz)
-    sigmas = [float(filtered[mask].std()) for mask in (inside(position_m, w) for w in windows) if mask.sum() >= 10]
+    sigmas = [s for s in window_stds(position_m, contact_force_N, sample_rate_hz, windows, cutoff_hz)
+              if not math.isnan(s)]
     return [min(sigmas), max(sigmas)] if sigmas else [float('nan'), float('nan')]
 
 

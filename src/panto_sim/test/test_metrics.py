@@ -205,6 +205,17 @@ def test_window_std_range_over_windows_of_known_sigma():
     assert all(math.isnan(v) for v in metrics.window_std_range(POSITION_M, force, RATE_HZ, []))   # no window
 
 
+def test_window_stds_gives_each_windows_sigma_in_order():
+    # the same construction: window k (spans k, k+1, k = 1..9) has sigma^2 = 250 (a_k^2 + a_{k+1}^2) / 1001
+    _, force = _span_amplitudes()
+    windows = metrics.span_windows(POSITION_M, SPAN_M)
+    sigmas = metrics.window_stds(POSITION_M, force, RATE_HZ, windows + [(1e4, 1e4 + SPAN_M)])
+    expected = [math.sqrt(250.0 * ((10.0 + 2 * k) ** 2 + (12.0 + 2 * k) ** 2) / SAMPLES_PER_WINDOW)
+                for k in range(1, 10)]
+    assert len(windows) == 9
+    assert sigmas[:9] == pytest.approx(expected, rel=2e-6) and math.isnan(sigmas[9])   # a window past the end
+
+
 def test_filtered_std_is_the_sigma_of_the_20_hz_signal():
     acceleration = _sine(5.0, 2.0) + _sine(3.0, 40.0)
     expected = math.sqrt((25.0 * _butterworth_gain(2.0) ** 2 + 9.0 * _butterworth_gain(40.0) ** 2) * 500.0

@@ -31,6 +31,8 @@ from panto_sim.workbench.design import (STIFFNESS_FIT_POINTS, STIFFNESS_FIT_SPAN
                                         check_scenario_limits,
                                         fit_catenary_stiffness, line_digest, scenario_gain, scenario_line,
                                         stiffness_fit_plant)
+from panto_sim.workbench.controllers_experiment import CONTROLLERS, ControllersOptions, controllers_table, \
+    run_controllers_experiment, to_json as controllers_json
 from panto_sim.workbench.experiments import ExperimentOptions, experiment_table, run_paper_experiments, to_json
 from panto_sim.workbench.figures import plot_contact_force, plot_design_sweep
 from panto_sim.workbench.loop import run
@@ -211,8 +213,29 @@ def cmd_validate(args):
     return 0 if report['pass'] else 1
 
 
+def cmd_experiment_controllers(args):
+    out_dir = pathlib.Path(args.out_dir or 'runs/experiment_controllers')
+    controllers = tuple(c for c in args.controllers.split(',') if c) if args.controllers else CONTROLLERS
+    for spec in controllers:
+        Scenario(control=True, controller=spec)             # an unknown spec: one line before any run
+    report = run_controllers_experiment(ControllersOptions(spans=args.spans, seeds=args.seeds, out_dir=out_dir,
+                                                           controllers=controllers, progress=not args.json))
+    table = controllers_table(report)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    (out_dir / 'experiment_controllers.md').write_text(table + '\n')
+    (out_dir / 'experiment_controllers.json').write_text(controllers_json(report) + '\n')
+    if args.json:
+        print(controllers_json(report))
+    else:
+        print(table)
+        print(f"\nwall time {report['wall_s']:.1f} s, CPU time {report['cpu_s']:.1f} s; figures and tables in {out_dir}/")
+    return 0
+
+
 def cmd_experiment(args):
-    out_dir = pathlib.Path(args.out_dir)
+    if args.name == 'controllers':
+        return cmd_experiment_controllers(args)
+    out_dir = pathlib.Path(args.out_dir or 'runs/experiment_paper')
     options = ExperimentOptions(spans=args.spans, seeds=args.seeds, out_dir=out_dir, progress=not args.json)
     report = run_paper_experiments(options)
     table = experiment_table(report)
@@ -352,10 +375,14 @@ def make_parser():
     validate_parser.set_defaults(handler=cmd_validate)
 
     experiment_parser = commands.add_parser('experiment', help="reproduce the paper's experiments offline")
-    experiment_parser.add_argument('name', choices=['paper'], help='the experiment set')
+    experiment_parser.add_argument('name', choices=['paper', 'controllers'],
+                                   help='the experiment set: the paper\'s Sec. IV, or every built-in controller side by side')
     experiment_parser.add_argument('--spans', type=_count(3, 400), default=12, help='spans of the Beijing-Tianjin model')
     experiment_parser.add_argument('--seeds', type=_count(1, 50), default=3, help='sensor-noise seeds per controlled case')
-    experiment_parser.add_argument('--out-dir', default='runs/experiment_paper', help='figures and tables go here')
+    experiment_parser.add_argument('--out-dir', default=None,
+                                   help='figures and tables go here (default runs/experiment_NAME)')
+    experiment_parser.add_argument('--controllers', default='', metavar='SPEC,SPEC,...',
+                                   help='experiment controllers: these instead of every built-in (e.g. hinf,my.py:Mine)')
     experiment_parser.add_argument('--json', action='store_true')
     experiment_parser.set_defaults(handler=cmd_experiment)
 
