@@ -82,3 +82,34 @@ def test_the_estimated_contact_force_follows_the_plant():
 def test_simulate_takes_controller(capsys):
     assert main(['simulate', '--spans', '3', '--control', 'on', '--controller', 'nope', '--no-plot']) == 2
     assert "controller='nope': unknown" in capsys.readouterr().err
+
+
+def test_a_load_cell_on_the_contact_force_sharpens_the_collector_estimate():
+    """The second sensor set: with the contact force measured (sigma 5 N) the filter's force model
+    (k_bar x1 + d) is observed directly, so the collector's displacement and velocity errors drop
+    (measured at 360 km/h: 2.8 -> 0.8 mm, 0.13 -> 0.03 m/s); the load cell's noise has its own
+    generator, so the displacement measurements are the same draws."""
+    base = Scenario(spans=6, speed_kmh=360.0, control=True)
+    plain, loaded = run(base).statistics['estimator_rmse'], run(base.replace(load_cell_noise_N=5.0))
+    assert loaded.statistics['estimator_rmse']['x1_m'] < 0.5 * plain['x1_m']
+    assert loaded.statistics['estimator_rmse']['x1_dot_m_per_s'] < 0.5 * plain['x1_dot_m_per_s']
+    # the same displacement noise draws: measurement minus truth identical for the passive twin
+    a, b = run(base.replace(control=False)).series, run(base.replace(control=False, load_cell_noise_N=5.0)).series
+    np.testing.assert_array_equal(a.measured_displacement_m - a.pantograph_displacement_m,
+                                  b.measured_displacement_m - b.pantograph_displacement_m)
+    with pytest.raises(PantoInputError, match='load_cell_noise_N'):
+        Scenario(load_cell_noise_N=-1.0)
+
+
+def test_the_load_cell_row_is_the_filters_contact_force():
+    from panto_estimator.estimator import EstimatorSettings, PantographEstimator
+    from panto_msgs_py.pantograph import load_pantograph
+    estimator = PantographEstimator(EstimatorSettings(), load_pantograph('dsa380'), uplift_force_N=150.0,
+                                    control_dt_s=1e-3, catenary_stiffness_N_per_m=4000.0, load_cell_variance_N2=25.0)
+    model = estimator.filter.model
+    rng = np.random.default_rng(1)
+    for _ in range(20):
+        estimator.step(np.append(0.01 * rng.standard_normal(3), 150.0 + 10 * rng.standard_normal()), 0.0)
+    x = estimator.filter.state.x
+    assert model.C_d[3] @ x + model.y_op[3] == pytest.approx(estimator.contact_force_estimate_N, rel=1e-14)
+    assert model.R[3, 3] == 25.0 and model.C_d.shape == (4, 7)

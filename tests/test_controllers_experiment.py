@@ -7,7 +7,8 @@ import pytest
 from panto_sim.metrics import filtered_std, long_window, span_windows, std_reduction_percent, window_stds
 from panto_sim.workbench import Scenario, run
 from panto_sim.workbench.cli import main
-from panto_sim.workbench.controllers_experiment import ControllersOptions, controllers_table, run_controllers_experiment
+from panto_sim.workbench.controllers_experiment import (ControllersOptions, controllers_table,
+                                                        run_controllers_experiment, sensor_sets_table)
 
 SPANS = 5
 
@@ -47,6 +48,12 @@ def test_json_keys_and_table(report, tmp_path, capsys):
                 'mean_force_change_N', 'max_force_N', 'min_force_N', 'estimator_rmse'):
         assert np.all(np.isfinite(entry[key])), key
     assert entry['contact_force_std_reduction_percent'] > 0.0        # the stock law reduces sigma(F)
+    sets = report['speeds'] and report['sensor_sets']['320']
+    assert sets['displacements']['estimator_rmse'] == entry['estimator_rmse']
+    # the load cell makes the collector's estimate sharper (x1 and x1')
+    assert sets['displacements_and_load_cell']['estimator_rmse'][0] < sets['displacements']['estimator_rmse'][0]
+    assert sets['displacements_and_load_cell']['estimator_rmse'][3] < sets['displacements']['estimator_rmse'][3]
+    assert 'load cell σ = 5 N' in sensor_sets_table(report)
     table = controllers_table(report)
     assert '| 320  | hinf ' in table and '25.26' in table              # the paper's number beside hinf
     # an unknown spec: one line and exit 2 before any run

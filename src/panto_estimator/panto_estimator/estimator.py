@@ -17,6 +17,7 @@ import numpy as np
 from panto_estimator.fading_kalman import (DEFAULT_ALPHA, DEFAULT_DISTURBANCE_VARIANCE_N2, DEFAULT_INITIAL_VARIANCE,
                                            DEFAULT_MEASUREMENT_VARIANCE_M2, DEFAULT_PROCESS_VARIANCE,
                                            FadingKalmanFilter, pantograph_filter_model)
+from panto_msgs_py.errors import require_range
 from panto_msgs_py.param_check import check_fields
 from panto_msgs_py.param_schema import param_field
 
@@ -43,16 +44,41 @@ class EstimatorSettings:
         check_fields(self)
 
 
+def with_load_cell(model, catenary_stiffness_N_per_m, uplift_force_N, variance_N2):
+    """``model`` with one more measurement: a load cell on the contact force, y_F = F_l + k_bar x1 + d + v_F.
+
+    The row of C_d is the contact force of the filter model (:attr:`PantographEstimator.contact_force_estimate_N`):
+    k_bar on x1 and 1 on the disturbance state d (when the model has it); its y_op is F_l and its
+    noise variance ``variance_N2`` (sigma_F^2 of the cell). The measurement then is
+    [x1, ..., xn, F] (m, ..., N).
+    """
+    variance = require_range('load_cell_variance', variance_N2, 0.0, 1e8, low_open=True, unit='N^2')
+    row = np.zeros((1, model.state_size))
+    row[0, 0] = float(catenary_stiffness_N_per_m)
+    if model.state_size > model.estimate_size:
+        row[0, model.estimate_size] = 1.0
+    size = model.measurement_size
+    R = np.zeros((size + 1, size + 1))
+    R[:size, :size] = model.R
+    R[size, size] = variance
+    return dataclasses.replace(model, C_d=np.vstack([model.C_d, row]), R=R,
+                               y_op=np.append(model.y_op, float(uplift_force_N)),
+                               description=model.description + f', load cell sigma={variance ** 0.5:g} N')
+
+
 class PantographEstimator:
     """x_hat_k from y_k and u_{k-1} at the control period, about the plant's static operating point."""
 
-    def __init__(self, settings, pantograph, *, uplift_force_N, control_dt_s, catenary_stiffness_N_per_m):
+    def __init__(self, settings, pantograph, *, uplift_force_N, control_dt_s, catenary_stiffness_N_per_m,
+                 load_cell_variance_N2=None):
         model = pantograph_filter_model(
             pantograph, control_dt_s, catenary_stiffness_N_per_m, uplift_force_N=uplift_force_N,
             operating_point=np.zeros(pantograph.mass_count), process_variance=settings.filter_process_variance,
             measurement_variance_m2=settings.filter_measurement_variance,
             initial_variance=settings.filter_initial_variance, alpha=settings.filter_alpha,
             disturbance_variance_N2=settings.filter_disturbance_variance)
+        if load_cell_variance_N2 is not None:
+            model = with_load_cell(model, catenary_stiffness_N_per_m, uplift_force_N, load_cell_variance_N2)
         self.filter = FadingKalmanFilter(model)
         self.uplift_force_N = float(uplift_force_N)
         self.catenary_stiffness_N_per_m = float(catenary_stiffness_N_per_m)

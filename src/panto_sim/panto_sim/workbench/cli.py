@@ -32,7 +32,7 @@ from panto_sim.workbench.design import (STIFFNESS_FIT_POINTS, STIFFNESS_FIT_SPAN
                                         fit_catenary_stiffness, line_digest, scenario_gain, scenario_line,
                                         stiffness_fit_plant)
 from panto_sim.workbench.controllers_experiment import CONTROLLERS, ControllersOptions, controllers_table, \
-    run_controllers_experiment, to_json as controllers_json
+    run_controllers_experiment, sensor_sets_table, to_json as controllers_json
 from panto_sim.workbench.experiments import ExperimentOptions, experiment_table, run_paper_experiments, to_json
 from panto_sim.workbench.figures import plot_contact_force, plot_design_sweep
 from panto_sim.workbench.loop import run
@@ -218,9 +218,12 @@ def cmd_experiment_controllers(args):
     controllers = tuple(c for c in args.controllers.split(',') if c) if args.controllers else CONTROLLERS
     for spec in controllers:
         Scenario(control=True, controller=spec)             # an unknown spec: one line before any run
+    if args.load_cell_noise:
+        Scenario(load_cell_noise_N=args.load_cell_noise)
     report = run_controllers_experiment(ControllersOptions(spans=args.spans, seeds=args.seeds, out_dir=out_dir,
-                                                           controllers=controllers, progress=not args.json))
-    table = controllers_table(report)
+                                                           controllers=controllers, progress=not args.json,
+                                                           load_cell_noise_N=args.load_cell_noise))
+    table = controllers_table(report) + '\n\n' + sensor_sets_table(report)
     out_dir.mkdir(parents=True, exist_ok=True)
     (out_dir / 'experiment_controllers.md').write_text(table + '\n')
     (out_dir / 'experiment_controllers.json').write_text(controllers_json(report) + '\n')
@@ -383,6 +386,9 @@ def make_parser():
                                    help='figures and tables go here (default runs/experiment_NAME)')
     experiment_parser.add_argument('--controllers', default='', metavar='SPEC,SPEC,...',
                                    help='experiment controllers: these instead of every built-in (e.g. hinf,my.py:Mine)')
+    experiment_parser.add_argument('--load-cell-noise', type=_float, default=5.0, metavar='SIGMA_N',
+                                   help='experiment controllers: sigma of the contact-force load cell of the second '
+                                        'sensor set, N (0 = skip that set)')
     experiment_parser.add_argument('--json', action='store_true')
     experiment_parser.set_defaults(handler=cmd_experiment)
 

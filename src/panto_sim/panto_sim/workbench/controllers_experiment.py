@@ -14,6 +14,11 @@ from panto_sim.metrics. Every sigma reduction is given
 Mean-force change is over the long window; max/min force, control-force RMS / max |u| and the
 estimator RMSE are over the analysis section (the two central spans), as ``panto simulate`` gives
 them. The paper's numbers (Sec. IV-B, one 2-span window) stand beside ``hinf``.
+
+Sensor sets (``hinf``, every speed and seed): the estimator on the displacements only (the paper)
+and on the displacements plus a contact-force load cell of noise sigma ``load_cell_noise_N``
+(Scenario.load_cell_noise_N), estimator RMSE over the analysis section against the paper's
+0.0006 m and 0.0186 / 0.0346 / 0.0268 m/s (360 km/h).
 """
 import dataclasses
 import json
@@ -47,6 +52,7 @@ class ControllersOptions:
     controllers: tuple = CONTROLLERS
     speeds: tuple = SPEEDS
     out_dir: pathlib.Path = pathlib.Path('runs') / 'experiment_controllers'
+    load_cell_noise_N: float = 5.0       # sigma of the contact-force load cell of the second sensor set
     figures: bool = True
     progress: bool = True
 
@@ -139,6 +145,16 @@ def run_controllers_experiment(options=ControllersOptions()):
                 if speed == 320.0 and seed == 0:
                     traces[name] = active.series
             rows[name] = _entry(runs)
+            if name == 'hinf' and options.load_cell_noise_N:
+                loaded = [run(base.replace(seed=seed, load_cell_noise_N=options.load_cell_noise_N), plant=plant)
+                          for seed in seeds]
+                report.setdefault('sensor_sets', {})[f'{speed:g}'] = {
+                    'load_cell_noise_N': options.load_cell_noise_N,
+                    'displacements': {key: rows[name][key] for key in ('estimator_rmse', 'estimator_rmse_spread',
+                                                                       'contact_force_std_reduction_percent')},
+                    'displacements_and_load_cell': {key: value for key, value in _entry(
+                        [(passive, a, _reductions(passive, a)) for a in loaded]).items()
+                        if key in ('estimator_rmse', 'estimator_rmse_spread', 'contact_force_std_reduction_percent')}}
             log(f'{speed:g} km/h {name}: sigma(F) reduction {rows[name]["contact_force_std_reduction_percent"]:.2f} % '
                 f'(2-span windows {rows[name]["contact_force_std_reduction_windows_percent"]:.2f} ± '
                 f'{rows[name]["contact_force_std_reduction_spread"]:.2f} %)')
@@ -212,6 +228,22 @@ def controllers_table(report):
                'σ(PCA) red. 2-span [%]', 'paper', 'Δ mean F [N]', 'max / min F [N]', 'RMS u [N]', 'max |u| [N]',
                'RMSE x1 [m] / x1\' [m/s]', 'refused']
     return '\n'.join(markdown_table(rows, headers))
+
+
+def sensor_sets_table(report):
+    """Estimator RMSE (x1, x2, x3 [m]; x1', x2', x3' [m/s]) of the two sensor sets under hinf, and the paper's."""
+    rows = []
+    for speed, sets in report.get('sensor_sets', {}).items():
+        for label, key in (('displacements (paper)', 'displacements'),
+                           (f"+ load cell σ = {sets['load_cell_noise_N']:g} N", 'displacements_and_load_cell')):
+            e = sets[key]
+            rows.append([speed, label] + [f'{v:.4f}' for v in e['estimator_rmse']]
+                        + [f"{e['contact_force_std_reduction_percent']:.1f}"])
+        if speed == '360':
+            rows.append([speed, 'paper (Sec. IV-A)'] + [f'{v:.4f}' for v in PAPER_ESTIMATOR_RMSE_360] + [''])
+    headers = ['km/h', 'sensor set (hinf)', 'x1 [m]', 'x2 [m]', 'x3 [m]', "x1' [m/s]", "x2' [m/s]", "x3' [m/s]",
+               'σ(F) red. long [%]']
+    return '\n'.join(markdown_table(rows, headers)) if rows else ''
 
 
 def to_json(report):

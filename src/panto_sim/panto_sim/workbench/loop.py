@@ -17,6 +17,8 @@ import dataclasses
 import sys
 import typing
 
+import numpy as np
+
 from panto_controller.actuation import derive_thresholds
 from panto_controller.design import build_design_model
 from panto_controller.plugin import ControllerContext, ControllerHost, observation
@@ -43,8 +45,10 @@ class ClosedLoop:
     or None (passive, u = 0).
     """
 
-    def __init__(self, *, sensors, estimator, host, control_period_steps, dt_s, start_position_m, speed_m_per_s):
+    def __init__(self, *, sensors, estimator, host, control_period_steps, dt_s, start_position_m, speed_m_per_s,
+                 load_cell=None):
         self.sensors = sensors
+        self.load_cell = load_cell                    # (sigma_F in N, its generator) or None: displacements only
         self.estimator = estimator
         self.host = host
         self.period = int(control_period_steps)
@@ -61,7 +65,12 @@ class ClosedLoop:
             self.last_estimate = self.last_measurement = self.last_contact_force_N = None
             return self.held_force_N
         measurement = self.sensors.measure(outputs.pantograph_displacement_m)
-        estimate = self.estimator.step(measurement, self.held_force_N)
+        if self.load_cell is None:
+            estimate = self.estimator.step(measurement, self.held_force_N)
+        else:
+            sigma, generator = self.load_cell
+            loaded = np.append(measurement, outputs.contact_force_N + sigma * generator.standard_normal())
+            estimate = self.estimator.step(loaded, self.held_force_N)
         contact_force = self.estimator.contact_force_estimate_N
         if self.host is None:
             force = 0.0
@@ -115,10 +124,18 @@ def build_loop(scenario, plant, k_bar, gain, thresholds, log=_warn):
     if scenario.control:
         context = controller_context(scenario, model, plant, k_bar, gain, thresholds)
         host, start = ControllerHost(scenario.controller, context, log=log), context.start_position_m
+    load_cell, variance = None, None
+    if scenario.load_cell_noise_N is not None:
+        # its own noise: the second child of SeedSequence(seed) (the displacement sensors draw from the first)
+        load_cell = (scenario.load_cell_noise_N,
+                     np.random.default_rng(np.random.SeedSequence(scenario.seed).spawn(2)[1]))
+        variance = scenario.load_cell_noise_N ** 2
     return ClosedLoop(
         sensors=SensorStage(scenario.sensor_settings, model.mass_count, scenario.seed),
         estimator=PantographEstimator(scenario.estimator_settings, model, uplift_force_N=plant.uplift_force_N,
-                                      control_dt_s=control_dt, catenary_stiffness_N_per_m=k_bar),
+                                      control_dt_s=control_dt, catenary_stiffness_N_per_m=k_bar,
+                                      load_cell_variance_N2=variance),
+        load_cell=load_cell,
         host=host, control_period_steps=scenario.control_period_steps, dt_s=scenario.dt_s,
         start_position_m=start,
         speed_m_per_s=scenario.speed_kmh / 3.6)

@@ -88,6 +88,8 @@ class Scenario:
     catenary_stiffness_N_per_m: typing.Optional[float] = None   # k_bar; None = config/stiffness/<line>.yaml
     model_pantograph: typing.Optional[str] = None     # what the estimator and the design believe in
     allow_supercritical: bool = False                 # run at or above the contact wire's wave speed (research)
+    load_cell_noise_N: typing.Optional[float] = None  # sigma of a contact-force load cell for the estimator
+                                                      # (offline only); None = displacements only (the paper)
     sensor_settings: SensorSettings = SensorSettings()
     estimator_settings: EstimatorSettings = EstimatorSettings()
     controller_settings: ControllerSettings = ControllerSettings()
@@ -135,6 +137,9 @@ class Scenario:
         if self.catenary_stiffness_N_per_m is not None:
             object.__setattr__(self, 'catenary_stiffness_N_per_m', require_range(
                 'catenary_stiffness', self.catenary_stiffness_N_per_m, 0.0, 1e6, low_open=True, unit='N/m'))
+        if self.load_cell_noise_N is not None:
+            object.__setattr__(self, 'load_cell_noise_N', require_range('load_cell_noise_N', self.load_cell_noise_N,
+                                                                        0.0, 1e4, low_open=True, unit='N'))
         for name, cls in (('sensor_settings', SensorSettings), ('estimator_settings', EstimatorSettings),
                           ('controller_settings', ControllerSettings)):
             if not isinstance(getattr(self, name), cls):
