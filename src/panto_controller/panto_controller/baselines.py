@@ -192,6 +192,8 @@ class SkyhookController:
     """``skyhook``: u = -c x1_hat' (collector velocity damping), saturated at u_max; c of :func:`skyhook_damping`."""
 
     def __init__(self, context):
+        if not math.isfinite(context.catenary_stiffness_N_per_m):
+            raise PantoInputError('controller=skyhook needs k_bar (catenary_stiffness) for its damping rule')
         self.c = skyhook_damping(context.pantograph, context.catenary_stiffness_N_per_m)
         self.u_max_N = float(context.settings.u_max)
 

@@ -85,8 +85,11 @@ class ControllerNode(Node):
             span = fit.span_m if fit is not None else float('nan')
             context = ControllerContext(
                 dt_s=p.dt, control_dt_s=p.control_dt_s, pantograph=pantograph,
-                design_model=build_design_model(pantograph, p.catenary_stiffness, p.dx_max),
-                catenary_stiffness_N_per_m=float(p.catenary_stiffness), stiffness_fit=fit, speed_kmh=p.speed,
+                # with gain_file, k_bar may be absent (0): no design model then (a plug-in that needs one refuses)
+                design_model=build_design_model(pantograph, p.catenary_stiffness, p.dx_max)
+                if p.catenary_stiffness > 0.0 else None,
+                catenary_stiffness_N_per_m=float(p.catenary_stiffness) if p.catenary_stiffness > 0.0 else float('nan'),
+                stiffness_fit=fit, speed_kmh=p.speed,
                 start_position_m=0.5 * span, span_m=span, seed=p.seed, settings=ControllerSettings(
                     **{name: getattr(p, name) for name in ControllerSettings.__dataclass_fields__}),
                 uplift_force_N=pantograph.uplift_force(p.speed), gain=self.gain, thresholds_N=thresholds)

@@ -52,7 +52,8 @@ class ControllerContext:
     control_dt_s: float                  # control period (dt * control_period_steps)
     pantograph: typing.Any               # PantographParameters the estimator and the design believe in
     design_model: typing.Any             # panto_controller.design.DesignModel: Eq. (11) at k_bar, dx_max
-    catenary_stiffness_N_per_m: float    # k_bar
+                                         # (None in a node given gain_file without k_bar)
+    catenary_stiffness_N_per_m: float    # k_bar (nan when not given)
     stiffness_fit: typing.Any            # StiffnessFit of Eq. (9) (k(s) along the line), None when unknown
     speed_kmh: float
     start_position_m: float              # position of the collector along the line at t = 0 (nan if unknown)

@@ -182,7 +182,9 @@ def write_figures(out_dir, report, traces):
                  yerr=[r['contact_force_std_reduction_spread'] for r in rows], capsize=3, label=name)
         axis.plot(x, [r['contact_force_std_reduction_percent'] for r in rows], 'k_', markersize=10)
     paper = [PAPER_HINF[s]['contact_force_std_reduction_percent'] if s in PAPER_HINF else np.nan for s in speeds]
-    axis.plot(np.arange(len(speeds)), paper, 'r*', markersize=10, label='paper (H∞, one window)')
+    at = names.index('hinf') if 'hinf' in names else 0.5 * (len(names) - 1)        # beside the hinf bar
+    axis.plot(np.arange(len(speeds)) + (at - 0.5 * (len(names) - 1)) * width, paper, 'r*', markersize=10,
+              label='paper (H∞, one window)')
     axis.axhline(0.0, color='0.5', linewidth=0.5)
     axis.set_xticks(np.arange(len(speeds)), [f'{s} km/h' for s in speeds])
     axis.set_ylabel('σ(F) reduction [%]\n(bars: 2-span windows ± spread; dash: long window)')
