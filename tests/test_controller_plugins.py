@@ -35,6 +35,9 @@ def test_an_unknown_controller_is_one_line_before_any_run():
     assert '\n' not in str(error.value)
     assert Scenario.from_node_parameters({'controller': 'skyhook'}).controller == 'skyhook'
     assert Scenario().controller == 'hinf'
+    with pytest.raises(PantoInputError, match=r"^threshold=on: controller='pid' does not apply Eq. \(25\)"):
+        Scenario(control=True, threshold=True, controller='pid')
+    assert Scenario(control=True, threshold=True, controller='lqr').controller == 'lqr'
 
 
 def test_a_plugin_that_only_misbehaves_runs_passive_and_is_counted(tmp_path, capsys):

@@ -114,7 +114,10 @@ class Scenario:
                                require_range('presag_per_mille', self.presag_per_mille, 0.0, 20.0))
         object.__setattr__(self, 'seed', _whole('seed', self.seed, 0, 2 ** 63 - 1))
         _flag('control', self.control)
-        load_controller_class(self.controller)        # an unknown spec is one line, before any run
+        controller = load_controller_class(self.controller)   # an unknown spec is one line, before any run
+        if self.threshold and not getattr(controller, 'supports_thresholds', False):
+            raise PantoInputError(f'threshold=on: controller={self.controller!r} does not apply Eq. (25) '
+                                  '(hinf, hinf-paper, lqr and scheduled do)')
         _flag('threshold', self.threshold)
         _flag('allow_supercritical', self.allow_supercritical)
         if self.threshold and not self.control:
