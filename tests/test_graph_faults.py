@@ -47,7 +47,7 @@ def test_lockstep_graph_equals_offline_loop_with_every_fault(tmp_path):
         dt_ns = graph.plant.dt_ns
         graph.spin(lambda: steps * dt_ns in graph.observer.data[topics.ACTUATOR_FORCE], 5.0)
         estimator_counts = dict(graph.nodes['estimator'].diag.counts)
-        supervisor = graph.nodes['controller'].law.supervisor
+        supervisor = graph.nodes['controller'].host.supervisor
     finally:
         graph.close()
     merged = dict(params)

@@ -89,32 +89,26 @@ class Supervisor:
         return self.passive
 
 
-class SupervisedLaw:
-    """A control law behind the supervisor (when on) and the force link fault (when given)."""
+class SupervisedHost:
+    """A controller host (panto_controller.plugin.ControllerHost) behind the supervisor (when on) and
+    the force link fault (when given); the rest of the host (passive force, refusals) shows through."""
 
-    def __init__(self, law, settings, control_dt_s, *, faults=None, seed=0):
-        self.law = law
+    def __init__(self, host, settings, control_dt_s, u_max_N, *, faults=None, seed=0):
+        self.host = host
+        self.u_max_N = float(u_max_N)
         self.supervisor = Supervisor(settings, control_dt_s) if settings.supervisor else None
         self.link = link_channel(faults, FORCE_LINK, seed, control_dt_s)
 
-    @property
-    def passive_force_N(self):
-        return self.law.passive_force_N
+    def __getattr__(self, name):           # passive_force_N, uses_measurements, refusals, is_stock, ...
+        return getattr(self.host, name)
 
-    @property
-    def u_max_N(self):
-        return self.law.u_max_N
-
-    def initial_state(self):
-        return self.law.initial_state()
-
-    def command(self, state, estimate):
-        force, state = self.law.command(state, estimate)
-        if self.supervisor is not None and self.supervisor.step(estimate, force, self.law.u_max_N):
-            force = self.law.passive_force_N
+    def command(self, observation):
+        force = self.host.command(observation)
+        if self.supervisor is not None and self.supervisor.step(observation.state, force, self.u_max_N):
+            force = self.host.passive_force_N
         if self.link is not None:
             force = self.link.transmit(force)
-        return force, state
+        return force
 
     def counts(self):
         """Statistics of the run: control instants passive and transitions (None fields when off)."""
@@ -125,8 +119,8 @@ class SupervisedLaw:
                 'dropped_commands': self.link.dropped if self.link else 0}
 
 
-def supervised(law, settings, control_dt_s, *, faults=None, seed=0):
-    """``law`` itself when neither the supervisor nor a force link fault is on (the paper's loop, untouched)."""
-    if law is None or (not settings.supervisor and (faults is None or faults.link(FORCE_LINK) is None)):
-        return law
-    return SupervisedLaw(law, settings, control_dt_s, faults=faults, seed=seed)
+def supervised(host, settings, control_dt_s, u_max_N, *, faults=None, seed=0):
+    """``host`` itself when neither the supervisor nor a force link fault is on (the paper's loop, untouched)."""
+    if host is None or (not settings.supervisor and (faults is None or faults.link(FORCE_LINK) is None)):
+        return host
+    return SupervisedHost(host, settings, control_dt_s, u_max_N, faults=faults, seed=seed)

@@ -35,6 +35,8 @@ from panto_sim.workbench.design import (STIFFNESS_FIT_POINTS, STIFFNESS_FIT_SPAN
                                         check_scenario_limits,
                                         fit_catenary_stiffness, line_digest, scenario_gain, scenario_line,
                                         stiffness_fit_plant)
+from panto_sim.workbench.controllers_experiment import CONTROLLERS, ControllersOptions, controllers_table, \
+    run_controllers_experiment, sensor_sets_table, to_json as controllers_json
 from panto_sim.workbench.experiments import ExperimentOptions, experiment_table, run_paper_experiments, to_json
 from panto_sim.workbench.faults_experiment import cmd_faults_experiment
 from panto_sim.workbench.figures import plot_contact_force, plot_design_sweep
@@ -119,6 +121,9 @@ def add_scenario_arguments(parser):
     parser.add_argument('--threshold', type=_on_off, default=False, metavar='on|off',
                         help='thresholded actuation, Eq. (25) (needs --control on)')
     parser.add_argument('--seed', type=_whole_number, default=defaults.seed, help='seed of the sensor noise')
+    parser.add_argument('--controller', default=defaults.controller, metavar='SPEC',
+                        help='controller plug-in with --control on: hinf (default), hinf-paper, lqr, pid, skyhook, '
+                             'scheduled, passive, module:Class, path/to/file.py:Class or a panto.controllers entry point')
     parser.add_argument('--gain', default='', help='gain YAML from `panto design controller` (default: designed now)')
     parser.add_argument('--catenary-stiffness', type=_float, default=None,
                         help='k_bar, N/m (default: the span mean of the line\'s Eq. (9) fit)')
@@ -145,6 +150,7 @@ def scenario_from_arguments(args):
                     window_spans=args.window_spans, unevenness=args.unevenness,
                     presag_per_mille=args.presag_per_mille, seed=args.seed, control=args.control,
                     threshold=args.threshold, control_period_steps=args.control_period_steps, actuator=args.actuator,
+                    controller=args.controller,
                     analysis_spans=args.analysis_spans, gain_file=args.gain,
                     catenary_stiffness_N_per_m=args.catenary_stiffness, allow_supercritical=args.allow_supercritical,
                     distance_m=args.distance, faults=args.faults,
@@ -248,10 +254,34 @@ def _scheduler_address(text):
     return text
 
 
+def cmd_experiment_controllers(args):
+    out_dir = pathlib.Path(args.out_dir or 'runs/experiment_controllers')
+    controllers = tuple(c for c in args.controllers.split(',') if c) if args.controllers else CONTROLLERS
+    for spec in controllers:
+        Scenario(control=True, controller=spec)             # an unknown spec: one line before any run
+    if args.load_cell_noise:
+        Scenario(load_cell_noise_N=args.load_cell_noise)
+    report = run_controllers_experiment(ControllersOptions(spans=args.spans or 12, seeds=args.seeds, out_dir=out_dir,
+                                                           controllers=controllers, progress=not args.json,
+                                                           load_cell_noise_N=args.load_cell_noise))
+    table = controllers_table(report) + '\n\n' + sensor_sets_table(report)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    (out_dir / 'experiment_controllers.md').write_text(table + '\n')
+    (out_dir / 'experiment_controllers.json').write_text(controllers_json(report) + '\n')
+    if args.json:
+        print(controllers_json(report))
+    else:
+        print(table)
+        print(f"\nwall time {report['wall_s']:.1f} s, CPU time {report['cpu_s']:.1f} s; figures and tables in {out_dir}/")
+    return 0
+
+
 def cmd_experiment(args):
     if args.name == 'faults':
         return cmd_faults_experiment(args)
-    out_dir = pathlib.Path(args.out_dir)
+    if args.name == 'controllers':
+        return cmd_experiment_controllers(args)
+    out_dir = pathlib.Path(args.out_dir or 'runs/experiment_paper')
     options = ExperimentOptions(spans=args.spans or 12, seeds=args.seeds, out_dir=out_dir, progress=not args.json,
                                 workers=args.workers, scheduler=args.scheduler,
                                 campaign_dir=pathlib.Path(args.campaign_out) if args.campaign_out else None)
@@ -398,18 +428,25 @@ def make_parser():
     validate_parser.set_defaults(handler=cmd_validate)
 
     experiment_parser = commands.add_parser('experiment', help="reproduce the paper's experiments offline")
-    experiment_parser.add_argument('name', choices=['paper', 'faults'],
-                                   help='the experiment set: paper (Sec. IV) or faults (the degradation table)')
+    experiment_parser.add_argument('name', choices=['paper', 'controllers', 'faults'],
+                                   help='the experiment set: paper (Sec. IV), controllers (every built-in side by side) '
+                                        'or faults (the degradation table)')
     experiment_parser.add_argument('--spans', type=_count(3, 400), default=None,
                                    help='spans of the Beijing-Tianjin model (default 12; faults: 6)')
     experiment_parser.add_argument('--seeds', type=_count(1, 50), default=3, help='sensor-noise seeds per controlled case')
-    experiment_parser.add_argument('--out-dir', default='runs/experiment_paper', help='figures and tables go here')
+    experiment_parser.add_argument('--out-dir', default=None,
+                                   help='figures and tables go here (default runs/experiment_NAME)')
     experiment_parser.add_argument('--workers', type=_count(1, 512), default=None,
                                    help='worker processes of the embedded Dask cluster (default: the cores)')
     experiment_parser.add_argument('--scheduler', type=_scheduler_address, default=None,
                                    help='run the campaign on the Dask cluster at this address instead')
     experiment_parser.add_argument('--campaign-out', default=None,
                                    help='where the cases are stored (default runs/campaigns/paper[_spansN_seedsM]/)')
+    experiment_parser.add_argument('--controllers', default='', metavar='SPEC,SPEC,...',
+                                   help='experiment controllers: these instead of every built-in (e.g. hinf,my.py:Mine)')
+    experiment_parser.add_argument('--load-cell-noise', type=_float, default=5.0, metavar='SIGMA_N',
+                                   help='experiment controllers: sigma of the contact-force load cell of the second '
+                                        'sensor set, N (0 = skip that set)')
     experiment_parser.add_argument('--json', action='store_true')
     experiment_parser.set_defaults(handler=cmd_experiment)
 

@@ -2,10 +2,10 @@
 
 The same stages as the nodes: the sensor faults and the displacement link in
 :class:`panto_sim.sensors.SensorStage` (the ``sensors`` node), the supervisor and the force link
-around the control law (:mod:`panto_controller.supervisor`, the ``controller`` node), the actuator
+around the controller (:mod:`panto_controller.supervisor`, the ``controller`` node), the actuator
 faults after the nominal actuator model (:class:`panto_sim.faults.ActuatorFaults`, the ``plant`` node).
 """
-from panto_controller.supervisor import SupervisedLaw, supervised
+from panto_controller.supervisor import SupervisedHost, supervised
 from panto_msgs_py.fault_spec import load_faults
 from panto_sim.faults import ActuatorFaults
 from panto_sim.metrics import passive_time_percent
@@ -16,9 +16,10 @@ def scenario_faults(scenario):
     return load_faults(scenario.faults) if scenario.faults else None
 
 
-def supervised_law(scenario, law):
-    return supervised(law, scenario.supervisor_settings, scenario.control_dt_s, faults=scenario_faults(scenario),
-                      seed=scenario.seed)
+def supervised_host(scenario, host, u_max_N):
+    """The controller host of ``scenario`` behind its supervisor and force link fault (if any)."""
+    return supervised(host, scenario.supervisor_settings, scenario.control_dt_s, u_max_N,
+                      faults=scenario_faults(scenario), seed=scenario.seed)
 
 
 def actuator_with_faults(scenario, dt_s, nominal):
@@ -32,8 +33,8 @@ def actuator_with_faults(scenario, dt_s, nominal):
 def fault_statistics(scenario, loop, actuator):
     """Statistics keys of the robustness parts: estimator counts, supervisor passive time, fault counts."""
     stats = dict(loop.estimator.robustness_counts())
-    law = loop.law if isinstance(loop.law, SupervisedLaw) else None
-    counts = law.counts() if law is not None else {'supervisor_passive_steps': 0, 'supervisor_transitions': 0,
+    host = loop.host if isinstance(loop.host, SupervisedHost) else None
+    counts = host.counts() if host is not None else {'supervisor_passive_steps': 0, 'supervisor_transitions': 0,
                                                     'supervisor_steps': 0, 'dropped_commands': 0}
     stats['passive_time_percent'] = passive_time_percent(counts['supervisor_passive_steps'],
                                                          counts['supervisor_steps'])

@@ -14,6 +14,7 @@ import dataclasses
 import typing
 
 from panto_controller.control_law import ControllerSettings
+from panto_controller.plugin import DEFAULT_CONTROLLER, load_controller_class
 from panto_controller.supervisor import SupervisorSettings
 from panto_estimator.estimator import EstimatorSettings
 from panto_msgs_py.errors import PantoInputError, require_range
@@ -78,6 +79,7 @@ class Scenario:
     presag_per_mille: typing.Optional[float] = None   # overrides the line file's contact-wire pre-sag
     seed: int = 0                                     # sensor noise: first child of SeedSequence(seed)
     control: bool = False
+    controller: str = DEFAULT_CONTROLLER              # built-in name, module:Class, file.py:Class or entry point
     threshold: bool = False                           # Eq. (25); needs control
     thresholds_N: typing.Optional[tuple] = None       # (u_s, u_h, u_l); None = derived from an unprocessed run
     control_period_steps: int = 1                     # plant steps per control period (multi-rate)
@@ -90,6 +92,8 @@ class Scenario:
     catenary_stiffness_N_per_m: typing.Optional[float] = None   # k_bar; None = config/stiffness/<line>.yaml
     model_pantograph: typing.Optional[str] = None     # what the estimator and the design believe in
     allow_supercritical: bool = False                 # run at or above the contact wire's wave speed (research)
+    load_cell_noise_N: typing.Optional[float] = None  # sigma of a contact-force load cell for the estimator
+                                                      # (offline only); None = displacements only (the paper)
     sensor_settings: SensorSettings = SensorSettings()
     estimator_settings: EstimatorSettings = EstimatorSettings()
     controller_settings: ControllerSettings = ControllerSettings()
@@ -116,6 +120,10 @@ class Scenario:
                                require_range('presag_per_mille', self.presag_per_mille, 0.0, 20.0))
         object.__setattr__(self, 'seed', _whole('seed', self.seed, 0, 2 ** 63 - 1))
         _flag('control', self.control)
+        controller = load_controller_class(self.controller)   # an unknown spec is one line, before any run
+        if self.threshold and not getattr(controller, 'supports_thresholds', False):
+            raise PantoInputError(f'threshold=on: controller={self.controller!r} does not apply Eq. (25) '
+                                  '(hinf, hinf-paper, lqr and scheduled do)')
         _flag('threshold', self.threshold)
         _flag('allow_supercritical', self.allow_supercritical)
         if self.threshold and not self.control:
@@ -142,6 +150,9 @@ class Scenario:
             if not isinstance(self.faults, str):
                 raise PantoInputError(f'faults={self.faults!r} must be the path of a faults YAML or None')
             load_faults(self.faults)              # a bad file is one line here, not a traceback mid-run
+        if self.load_cell_noise_N is not None:
+            object.__setattr__(self, 'load_cell_noise_N', require_range('load_cell_noise_N', self.load_cell_noise_N,
+                                                                        0.0, 1e4, low_open=True, unit='N'))
         for name, cls in (('sensor_settings', SensorSettings), ('estimator_settings', EstimatorSettings),
                           ('controller_settings', ControllerSettings), ('supervisor_settings', SupervisorSettings)):
             if not isinstance(getattr(self, name), cls):
@@ -204,6 +215,7 @@ class Scenario:
             mesh=p.get('mesh', PlantScenario.mesh), window_spans=p.get('window_spans', PlantScenario.window_spans),
             unevenness=(amplitude, wavelength) if amplitude > 0.0 else None,
             seed=p.get('seed', 0), control=bool(p.get('control', True)), threshold=threshold,
+            controller=p.get('controller', DEFAULT_CONTROLLER),
             thresholds_N=(p.get('threshold_u_s', 0.0), p.get('threshold_u_h', 20.0), p.get('threshold_u_l', -20.0))
             if threshold else None,
             control_period_steps=p.get('control_period_steps', 1), actuator=actuator,
