@@ -241,5 +241,9 @@ def _run_node(node_class, argv, prog, drive, stop):
                 node.destroy_node()
             except Exception:            # noqa: BLE001 (a context shut down under it: nothing left to free)
                 pass
-        rclpy.try_shutdown()
+        try:
+            rclpy.try_shutdown()
+        except Exception:                # noqa: BLE001 a signal's handler shut the context down meanwhile
+            if stop.received is None:
+                raise
     return stop.status(status)
