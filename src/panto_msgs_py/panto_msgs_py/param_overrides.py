@@ -52,14 +52,8 @@ def _yaml_blocks(data, path=()):
             yield from _yaml_blocks(value, path + (key,))
 
 
-def command_line_overrides(argv):
-    """The parameter overrides in the ``--ros-args`` of ``argv``, in order: ``[(where, pattern, names)]``.
-
-    ``--params-file PATH`` gives one entry per node block of the file (``where`` = ``PATH (block
-    /**)``); ``-p name:=v`` has the pattern ``/**`` (rcl applies it to every node) and
-    ``-p node:name:=v`` the node's. A file that does not parse is skipped: rcl has already read it.
-    """
-    found = []
+def _ros_arguments(argv):
+    """``(flag, value)`` of every flag with a value inside the ``--ros-args`` sections of ``argv``."""
     in_ros = False
     tokens = list(argv or [])
     i = 0
@@ -70,22 +64,38 @@ def command_line_overrides(argv):
         elif token == '--':
             in_ros = False
         elif in_ros and token in _ROS_FLAGS_WITH_VALUE and i + 1 < len(tokens):
-            value = tokens[i + 1]
+            yield token, tokens[i + 1]
             i += 1
-            if token == '--params-file':
-                try:
-                    with open(value, encoding='utf-8') as stream:
-                        data = yaml.safe_load(stream)
-                except (OSError, yaml.YAMLError):
-                    data = None
-                for pattern, names in _yaml_blocks(data):
-                    found.append((f'{value} (block {pattern})', pattern, sorted(names)))
-            elif token in ('-p', '--param') and ':=' in value:
-                target, _, _ = value.partition(':=')
-                node, _, name = target.rpartition(':')
-                pattern = '/' + node.strip('/') if node else '/**'
-                found.append((f'-p {value}', pattern, [name]))
         i += 1
+
+
+def _override_target(value):
+    """``(pattern, name, text)`` of a ``-p [node:]name:=text`` value (``/**`` without a node)."""
+    target, _, text = value.partition(':=')
+    node, _, name = target.rpartition(':')
+    return ('/' + node.strip('/') if node else '/**'), name, text
+
+
+def command_line_overrides(argv):
+    """The parameter overrides in the ``--ros-args`` of ``argv``, in order: ``[(where, pattern, names)]``.
+
+    ``--params-file PATH`` gives one entry per node block of the file (``where`` = ``PATH (block
+    /**)``); ``-p name:=v`` has the pattern ``/**`` (rcl applies it to every node) and
+    ``-p node:name:=v`` the node's. A file that does not parse is skipped: rcl has already read it.
+    """
+    found = []
+    for flag, value in _ros_arguments(argv):
+        if flag == '--params-file':
+            try:
+                with open(value, encoding='utf-8') as stream:
+                    data = yaml.safe_load(stream)     # rcl reads the values; here only the keys matter
+            except (OSError, yaml.YAMLError):
+                data = None
+            for pattern, names in _yaml_blocks(data):
+                found.append((f'{value} (block {pattern})', pattern, sorted(names)))
+        elif flag in ('-p', '--param') and ':=' in value:
+            pattern, name, _ = _override_target(value)
+            found.append((f'-p {value}', pattern, [name]))
     return found
 
 
@@ -186,24 +196,10 @@ def rcl_value(text):
 def _command_line_values(argv):
     """``[(where, pattern, name, value)]`` of the ``-p`` overrides of ``argv``'s ``--ros-args``."""
     found = []
-    in_ros = False
-    tokens = list(argv or [])
-    i = 0
-    while i < len(tokens):
-        token = tokens[i]
-        if token == '--ros-args':
-            in_ros = True
-        elif token == '--':
-            in_ros = False
-        elif in_ros and token in _ROS_FLAGS_WITH_VALUE and i + 1 < len(tokens):
-            value = tokens[i + 1]
-            i += 1
-            if token in ('-p', '--param') and ':=' in value:
-                target, _, text = value.partition(':=')
-                node, _, name = target.rpartition(':')
-                pattern = '/' + node.strip('/') if node else '/**'
-                found.append((f'-p {value}', pattern, name, rcl_value(text)))
-        i += 1
+    for flag, value in _ros_arguments(argv):
+        if flag in ('-p', '--param') and ':=' in value:
+            pattern, name, text = _override_target(value)
+            found.append((f'-p {value}', pattern, name, rcl_value(text)))
     return found
 
 
