@@ -44,7 +44,7 @@ from panto_sim.workbench.loop import run
 from panto_sim.workbench.mcap_run import run_to_mcap
 from panto_sim.workbench.report import DEFAULT_OUT_DIR, json_clean, report_runs
 from panto_sim.workbench.scenario import DEFAULT_LINE, DEFAULT_PANTOGRAPH, Scenario
-from panto_sim.workbench.tables import markdown_table
+from panto_sim.workbench.tables import markdown_table, write_experiment_tables
 from panto_sim.workbench.validate import validate_en50318
 
 REPO_RUNS = pathlib.Path('runs')
@@ -265,9 +265,8 @@ def cmd_experiment_controllers(args):
                                                            controllers=controllers, progress=not args.json,
                                                            load_cell_noise_N=args.load_cell_noise))
     table = controllers_table(report) + '\n\n' + sensor_sets_table(report)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    (out_dir / 'experiment_controllers.md').write_text(table + '\n')
-    (out_dir / 'experiment_controllers.json').write_text(controllers_json(report) + '\n')
+    write_experiment_tables(out_dir, {'experiment_controllers.md': table,
+                                      'experiment_controllers.json': controllers_json(report)})
     if args.json:
         print(controllers_json(report))
     else:
@@ -291,10 +290,7 @@ def cmd_experiment(args):
         print(f'panto experiment: error: {error}', file=sys.stderr)
         return 1
     table = experiment_table(report)
-    # the experiment's own tables, replaced on a rerun (atomically: never a half-written table)
-    for name, text in (('experiment_paper.md', table), ('experiment_paper.json', to_json(report))):
-        with atomic_output(out_dir / name, overwrite=True, what='experiment output') as temporary:
-            temporary.write_text(text + '\n')
+    write_experiment_tables(out_dir, {'experiment_paper.md': table, 'experiment_paper.json': to_json(report)})
     if args.json:
         print(to_json(report))
     else:

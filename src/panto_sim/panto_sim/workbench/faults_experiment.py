@@ -33,7 +33,7 @@ from panto_sim.workbench.design import build_plant
 from panto_sim.workbench.figures import pyplot, save_figure
 from panto_sim.workbench.loop import run
 from panto_sim.workbench.scenario import Scenario
-from panto_sim.workbench.tables import markdown_table
+from panto_sim.workbench.tables import markdown_table, write_experiment_tables
 
 SPEEDS_KMH = (280.0, 320.0, 360.0)
 DEFAULT_SPANS = 6
@@ -217,14 +217,14 @@ def plot_degradation(report, path):
 
 def cmd_faults_experiment(args):
     """``panto experiment faults [--json]``: run, write the table, the JSON and the figure, print."""
-    out_dir = pathlib.Path(args.out_dir if args.out_dir != 'runs/experiment_paper' else 'runs/experiment_faults')
+    out_dir = pathlib.Path(args.out_dir or 'runs/experiment_faults')
     out_dir.mkdir(parents=True, exist_ok=True)
     options = FaultsOptions(spans=args.spans or DEFAULT_SPANS, seeds=args.seeds, out_dir=out_dir,
                             workers=args.workers or min(2, os.cpu_count() or 1), progress=not args.json)
     report = run_faults_experiment(options)
     table = degradation_table(report)
-    (out_dir / 'experiment_faults.md').write_text(table + '\n')
-    (out_dir / 'experiment_faults.json').write_text(json.dumps(report, indent=1) + '\n')
+    write_experiment_tables(out_dir, {'experiment_faults.md': table,
+                                      'experiment_faults.json': json.dumps(report, indent=1)})
     plot_degradation(report, out_dir / 'faults_degradation.png')
     if args.json:
         print(json.dumps(report, indent=1, allow_nan=False))

@@ -1,4 +1,7 @@
-"""The one Markdown table writer of the offline commands."""
+"""The one Markdown table writer of the offline commands, and the writer of an experiment's tables."""
+import pathlib
+
+from panto_msgs_py.output_files import atomic_output
 
 
 def markdown_table(rows, headers):
@@ -8,3 +11,10 @@ def markdown_table(rows, headers):
              '|' + '|'.join('-' * (w + 2) for w in widths) + '|']
     lines += ['| ' + ' | '.join(str(c).ljust(w) for c, w in zip(row, widths)) + ' |' for row in rows]
     return lines
+
+
+def write_experiment_tables(out_dir, files):
+    """An experiment's own tables ``{name: text}``, replaced on a rerun, atomically (never half-written)."""
+    for name, text in files.items():
+        with atomic_output(pathlib.Path(out_dir) / name, overwrite=True, what='experiment output') as temporary:
+            temporary.write_text(text + '\n')
