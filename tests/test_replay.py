@@ -113,8 +113,10 @@ def test_rate_mode_keeps_the_recorded_timeline_and_clock(offline_runs, tmp_path)
     assert replay.summary()['steps'] == steps
     np.testing.assert_array_equal(forces, recorded[T.CONTACT_FORCE]['z'])
     np.testing.assert_array_equal(clocks, recorded[T.CONTACT_FORCE]['t_ns'])
+    # paced at `rate` x the recorded timeline: never faster than that (a load on the machine can only make it
+    # slower, so no upper bound is asserted here: speed is measured in bench/, not in tests)
     expected = (recorded[T.CONTACT_FORCE]['t_ns'][-1] / 1e9) / rate
-    assert expected * 0.9 < wall < expected + 1.0
+    assert wall > expected * 0.9
 
 
 def test_bad_input_is_one_line(tmp_path):
