@@ -19,6 +19,9 @@
     threshold: false
     # k_bar of Beijing-Tianjin (N/m): config/stiffness/beijing_tianjin.yaml; run_sil.sh sets it for --line
     catenary_stiffness: 4274.013968362923
+    # the recorder takes the loop from each node's batched <node>/record_feed (panto_msgs_py.record_feed):
+    # the same recording, far fewer messages per step; false = one subscription per topic
+    record_feed: true
 plant:
   ros__parameters:
     mode: lockstep

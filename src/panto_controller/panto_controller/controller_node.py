@@ -45,14 +45,17 @@ from panto_msgs_py.fault_spec import FaultsParameters, load_faults
 from panto_msgs_py.ros_clock import default_use_sim_time, StampClock
 from panto_msgs_py.ros_convert import deserialize
 from panto_msgs_py.ros_diagnostics import Diagnostics
+from panto_msgs_py.record_feed import RecordFeedParameters
 from panto_msgs_py.ros_node import declare_node_parameters, run_node, say
+from panto_msgs_py.ros_record_feed import RecordFeed, StepPublisher
 from panto_msgs_py.ros_topics import msg_class, qos_profile
 from panto_msgs_py.scenario_params import check_dt_ns, ScenarioParameters
 from panto_msgs_py.param_schema import param_field
 
 
 @dataclasses.dataclass(frozen=True)
-class ControllerParameters(ScenarioParameters, ControllerSettings, SupervisorSettings, FaultsParameters):
+class ControllerParameters(ScenarioParameters, ControllerSettings, SupervisorSettings, FaultsParameters,
+                           RecordFeedParameters):
     """Parameters of the ``controller`` node: the scenario, :class:`ControllerSettings` and the node's own."""
 
     controller: str = param_field(DEFAULT_CONTROLLER, 'controller plug-in: a built-in (hinf, hinf-paper, lqr, pid, '
@@ -120,8 +123,8 @@ class ControllerNode(Node):
                                        'aged_estimates', 'controller_refusals'))
         self._measurements = {}         # t_ns -> y_k, for a plug-in with uses_measurements
         self._waiting = None            # (t_ns, x_hat, contact force) waiting for y_k
-        spec = topics.TOPICS[topics.ACTUATOR_FORCE]
-        self._pub = self.create_publisher(msg_class(spec), topics.ACTUATOR_FORCE, qos_profile(spec))
+        self.feed = RecordFeed(self, 'controller', p.record_feed)
+        self._pub = StepPublisher(self, topics.ACTUATOR_FORCE, self.feed)
         self._u_codec = cdr.WrenchZCodec(topics.ACTUATOR_FRAME)             # raw CDR in and out
         self._x_codec = cdr.JointStateCodec(self.names, velocity=True, effort=True)
         self._y_codec = cdr.JointStateCodec(self.names)
@@ -262,6 +265,7 @@ class ControllerNode(Node):
 
     def finish(self):
         self.diag.publish()
+        self.feed.flush()
         ages = ', '.join(f'{age}: {n}' for age, n in sorted(self.estimate_age_periods.items()))
         say(self, f'{self.commands} commands; {self.diag.summary()}; estimate age in control periods: {{{ages}}}')
 

@@ -27,13 +27,15 @@ from panto_msgs_py.ros_clock import default_use_sim_time, StampClock, steady_clo
 from panto_msgs_py.ros_convert import deserialize
 from panto_msgs_py.ros_diagnostics import Diagnostics
 from panto_msgs_py.ros_node import declare_node_parameters, run_node, say
+from panto_msgs_py.record_feed import RecordFeedParameters
+from panto_msgs_py.ros_record_feed import RecordFeed, StepPublisher
 from panto_msgs_py.ros_topics import msg_class, qos_profile
 from panto_msgs_py.scenario_params import check_dt_ns, ScenarioParameters
 from panto_msgs_py.param_schema import param_field
 
 
 @dataclasses.dataclass(frozen=True)
-class EstimatorParameters(ScenarioParameters, EstimatorSettings):
+class EstimatorParameters(ScenarioParameters, EstimatorSettings, RecordFeedParameters):
     """Parameters of the ``estimator`` node: the scenario, :class:`EstimatorSettings` and the input timeout."""
 
     force_timeout_s: float = param_field(1.0, 'wall-clock wait for u_{k-1} before using 0 N', 's', 0.001, 3600.0,
@@ -66,8 +68,8 @@ class EstimatorNode(Node):
         self.diag = Diagnostics(self, ('malformed_measurements', 'malformed_commands', 'out_of_order_measurements',
                                        'missing_commands', 'buffer_overflows', 'gated_samples', 'missing_samples',
                                        'predict_only_steps'))
-        spec = topics.TOPICS[topics.ESTIMATOR_STATE]
-        self._pub = self.create_publisher(msg_class(spec), topics.ESTIMATOR_STATE, qos_profile(spec))
+        self.feed = RecordFeed(self, 'estimator', p.record_feed)
+        self._pub = StepPublisher(self, topics.ESTIMATOR_STATE, self.feed)
         # raw CDR in and out (panto_msgs_py.cdr); typed only for what the codecs do not take
         self._y_codec = cdr.JointStateCodec(self.names)
         self._u_codec = cdr.WrenchZCodec(topics.ACTUATOR_FRAME)
@@ -145,6 +147,7 @@ class EstimatorNode(Node):
 
     def finish(self):
         self.diag.publish()
+        self.feed.flush()
         say(self, f'{self.estimates} estimates; {self.diag.summary()}')
 
 

@@ -23,10 +23,13 @@ import yaml
 from panto_msgs_py.errors import PantoInputError
 from panto_msgs_py.param_schema import (ROS_BUILTIN_PARAMETERS, check_value, flatten_mapping, parameter_specs,
                                         unknown_key_error)
+from panto_msgs_py.record_feed import RecordFeedParameters
 from panto_msgs_py.scenario_params import NODE_NAMES, ScenarioParameters
 
-SCENARIO_PARAMETER_NAMES = frozenset(spec.name for spec in parameter_specs(ScenarioParameters))
-"""What a ``/**`` key may name without this node declaring it."""
+SCENARIO_PARAMETER_NAMES = frozenset(spec.name for spec in parameter_specs(ScenarioParameters)) | frozenset(
+    spec.name for spec in parameter_specs(RecordFeedParameters))
+"""What a ``/**`` key may name without this node declaring it: the scenario, and the graph-wide
+``record_feed`` switch (panto_msgs_py.record_feed)."""
 
 _ROS_FLAGS_WITH_VALUE = frozenset({'-p', '--param', '-r', '--remap', '--params-file', '--log-level',
                                    '--log-config-file', '--log-file-name', '-e', '--enclave'})

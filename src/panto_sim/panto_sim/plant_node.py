@@ -45,7 +45,9 @@ from panto_msgs_py.ros_clock import default_use_sim_time, StampClock, steady_clo
 from panto_msgs_py.ros_convert import deserialize
 from panto_msgs_py.ros_diagnostics import Diagnostics
 from panto_msgs_py.fault_spec import FaultsParameters, load_faults
+from panto_msgs_py.record_feed import RecordFeedParameters, feed_topic
 from panto_msgs_py.ros_node import declare_node_parameters, run_node, say
+from panto_msgs_py.ros_record_feed import RecordFeed, StepPublisher
 from panto_msgs_py.ros_topics import msg_class, qos_profile
 from panto_msgs_py.scenario_params import EXIT_FAILURE, RECORDER_NODE, check_dt_ns, ScenarioParameters
 from panto_msgs_py.param_schema import param_field
@@ -64,10 +66,12 @@ GRAPH = ((topics.PANTOGRAPH_STATE, 'sub', 1), (topics.DISPLACEMENT, 'sub', 1), (
 PLANT_TOPICS = (topics.CLOCK, topics.PANTOGRAPH_STATE, topics.CONTACT_FORCE, topics.COLLECTOR_ACCELERATION,
                 topics.CONTACT_POINT, topics.SUPPORT_UPLIFT, topics.APPLIED_FORCE)
 RECORDED_LOOP = PLANT_TOPICS + (topics.DISPLACEMENT, topics.ESTIMATOR_STATE, topics.ACTUATOR_FORCE)
+# with record_feed the recorder takes the loop from the four producers' feeds instead
+RECORDED_FEEDS = tuple(feed_topic(producer) for producer in ('plant', 'sensors', 'estimator', 'controller'))
 
 
 @dataclasses.dataclass(frozen=True)
-class PlantParameters(ScenarioParameters, FaultsParameters):
+class PlantParameters(ScenarioParameters, FaultsParameters, RecordFeedParameters):
     """Parameters of the ``plant`` node."""
 
     mode: str = param_field('lockstep', 'lockstep: wait for the force of every control step; paced: wall clock',
@@ -154,20 +158,14 @@ class PlantNode(Node):
         self.diag = Diagnostics(self, ('actuator_timeouts', 'late_commands', 'unexpected_commands',
                                        'nonfinite_commands', 'malformed_commands'))
         qos = topics.TOPICS
-        self._pub = {}
-        for name in PLANT_TOPICS:
-            spec = qos[name]
-            self._pub[name] = self.create_publisher(msg_class(spec), name, qos_profile(spec))
-        self._state_codec = cdr.JointStateCodec(self.names, velocity=True)   # the loop's message: raw CDR
+        self.feed = RecordFeed(self, 'plant', p.record_feed)
+        self._pub = {name: StepPublisher(self, name, self.feed) for name in PLANT_TOPICS}
+        # every output goes out as CDR bytes (panto_msgs_py.cdr), the loop's message and the rest alike
+        self._state_codec = cdr.JointStateCodec(self.names, velocity=True)
         self._clock_codec = cdr.ClockCodec()
-        # the other outputs: one message object per topic, refilled each step (convert's writers)
-        self._writers = {
-            topics.CONTACT_FORCE: ros_convert.WrenchZWriter(topics.COLLECTOR_FRAME),
-            topics.COLLECTOR_ACCELERATION: ros_convert.AccelZWriter(topics.COLLECTOR_FRAME),
-            topics.CONTACT_POINT: ros_convert.PointWriter(topics.TRACK_FRAME),
-            topics.SUPPORT_UPLIFT: ros_convert.JointStateWriter(self.support_names),
-            topics.APPLIED_FORCE: ros_convert.WrenchZWriter(topics.ACTUATOR_FRAME),
-        }
+        self._contact_force_codec = cdr.WrenchZCodec(topics.COLLECTOR_FRAME)
+        self._applied_force_codec = cdr.WrenchZCodec(topics.ACTUATOR_FRAME)
+        self._uplift_codec = cdr.JointStateCodec(self.support_names)
         self.sim_clock = StampClock(self)   # the plant makes the time: no /clock subscription of its own
         spec = qos[topics.ACTUATOR_FORCE]
         # raw: the force is read from the bytes (panto_msgs_py.cdr), typed only when that fails
@@ -203,8 +201,7 @@ class PlantNode(Node):
     def _init_loop_latency(self, last, m):
         """The loop latency of every control instant (panto_sim.loop_latency), on its own topic and status."""
         self.latency = LoopLatency(last, m, self.dt_ns)
-        spec = topics.TOPICS[topics.LOOP_LATENCY]
-        self._latency_pub = self.create_publisher(msg_class(spec), topics.LOOP_LATENCY, qos_profile(spec))
+        self._latency_pub = StepPublisher(self, topics.LOOP_LATENCY, self.feed)
         spec = topics.TOPICS[topics.DIAGNOSTICS]
         # a second status ('plant/loop_latency') beside the plant's counts: those stay all-zero in a clean run
         self._latency_status_pub = self.create_publisher(msg_class(spec), topics.DIAGNOSTICS, qos_profile(spec))
@@ -254,7 +251,7 @@ class PlantNode(Node):
                 if count < needed:
                     return f'{"subscriber" if kind == "sub" else "publisher"} on {name} ({count}/{needed})'
         if p.wait_for_recorder:
-            for name in RECORDED_LOOP:
+            for name in (RECORDED_FEEDS if p.record_feed else RECORDED_LOOP):
                 if not any(info.node_name == RECORDER_NODE for info in self.get_subscriptions_info_by_topic(name)):
                     return f'subscriber of the node {RECORDER_NODE!r} on {name} (wait_for_recorder)'
             if self.recorder_unmatched != 0:
@@ -305,7 +302,7 @@ class PlantNode(Node):
     def _publish(self, out):
         k = out.step
         t_ns = k * self.dt_ns
-        pub, w = self._pub, self._writers
+        pub = self._pub
         # The loop's message first: it starts the sensors -> estimator -> controller chain, and the
         # rest (publishing costs 50-100 us each) then overlaps with that chain on the other core.
         # No loop node orders its work by /clock (stamps carry t_k), and DDS never orders topics.
@@ -317,19 +314,20 @@ class PlantNode(Node):
             self._publish_latency_batch(*batch)
         self.sim_clock.advance(t_ns)
         pub[topics.CLOCK].publish(self._clock_codec.encode(t_ns))
-        # The outputs nobody in the loop reads are built only while someone (recorder, Foxglove, a
-        # test) subscribes: building and serialising them is a third of the plant's per-step cost.
-        if pub[topics.CONTACT_FORCE].get_subscription_count():
-            pub[topics.CONTACT_FORCE].publish(w[topics.CONTACT_FORCE].fill(t_ns, out.contact_force_N))
-        if pub[topics.COLLECTOR_ACCELERATION].get_subscription_count():
-            pub[topics.COLLECTOR_ACCELERATION].publish(
-                w[topics.COLLECTOR_ACCELERATION].fill(t_ns, out.collector_acceleration_m_per_s2))
-        if pub[topics.CONTACT_POINT].get_subscription_count():
-            pub[topics.CONTACT_POINT].publish(w[topics.CONTACT_POINT].fill(t_ns, out.position_m, z=out.wire_height_m))
-        if pub[topics.SUPPORT_UPLIFT].get_subscription_count():
-            pub[topics.SUPPORT_UPLIFT].publish(w[topics.SUPPORT_UPLIFT].fill(t_ns, out.support_uplift_m))
-        if pub[topics.APPLIED_FORCE].get_subscription_count():
-            pub[topics.APPLIED_FORCE].publish(w[topics.APPLIED_FORCE].fill(t_ns, out.applied_force_N))
+        # The outputs nobody in the loop reads are built only while someone (the recorder's feed,
+        # Foxglove, a test) takes them: building and publishing them is a third of the plant's step.
+        if pub[topics.CONTACT_FORCE].wanted:
+            pub[topics.CONTACT_FORCE].publish(self._contact_force_codec.encode(t_ns, out.contact_force_N))
+        if pub[topics.COLLECTOR_ACCELERATION].wanted:
+            pub[topics.COLLECTOR_ACCELERATION].publish(cdr.encode_accel_stamped(
+                t_ns, topics.COLLECTOR_FRAME, (0.0, 0.0, out.collector_acceleration_m_per_s2)))
+        if pub[topics.CONTACT_POINT].wanted:
+            pub[topics.CONTACT_POINT].publish(cdr.encode_point_stamped(
+                t_ns, topics.TRACK_FRAME, (out.position_m, 0.0, out.wire_height_m)))
+        if pub[topics.SUPPORT_UPLIFT].wanted:
+            pub[topics.SUPPORT_UPLIFT].publish(self._uplift_codec.encode(t_ns, out.support_uplift_m))
+        if pub[topics.APPLIED_FORCE].wanted:
+            pub[topics.APPLIED_FORCE].publish(self._applied_force_codec.encode(t_ns, out.applied_force_N))
         self.position[k] = out.position_m
         self.contact_force[k] = out.contact_force_N
         np.maximum(self.uplift_max, out.support_uplift_m, out=self.uplift_max)
@@ -384,6 +382,7 @@ class PlantNode(Node):
         self.diag.publish()
         for batch in self.latency.final_batches():
             self._publish_latency_batch(*batch)
+        self.feed.flush()
         self.publish_loop_latency()
         print(json.dumps(self.summary()), flush=True)
         say(self, f'finished at step {self.outputs.step}/{self.last_step}; {self.diag.summary()}')

@@ -5,6 +5,12 @@
   ``log_time = publish_time =`` the message's own stamp (:func:`~panto_msgs_py.cdr.leading_stamp_ns`);
   ``controller/gain`` has no stamp and is logged at the recorder's current sim time (``/clock``).
   The file is then indexed by sim time exactly like the offline runner's (panto_sim.mcap_offline).
+* ``record_feed`` (config/sil.yaml sets it for every node): the per-step topics of the plant, the
+  sensors, the estimator and the controller are taken from their batched feeds
+  ``<producer>/record_feed`` (panto_msgs_py.record_feed) instead of one subscription per topic, and
+  each message is written exactly as above: same channels, same bytes, same times. Other topics
+  (the gain, ``/diagnostics``) are subscribed to as before. A malformed batch is counted
+  (``malformed_batches`` in the log and the summary) and skipped.
 * Metadata: ``panto_run`` (panto_msgs_py.run_metadata.build_run_metadata) from the scenario
   parameters, which the recorder declares under the same names as every other node (``line,
   speed, spans, pantograph, seed, control, dt, ...``: config/sil.yaml's ``/**`` block sets them
@@ -41,7 +47,7 @@ import time
 
 from rclpy.node import Node
 from rclpy.serialization import deserialize_message
-from std_msgs.msg import Float64MultiArray
+from std_msgs.msg import Float64MultiArray, UInt8MultiArray
 
 from panto_msgs_py import topics
 from panto_msgs_py.cdr import leading_stamp_ns
@@ -49,6 +55,8 @@ from panto_msgs_py.convert import gain_from_msg
 from panto_msgs_py.errors import PantoInputError
 from panto_msgs_py.mcap_writer import RunRecorder
 from panto_msgs_py.param_schema import REQUIRED, param_field
+from panto_msgs_py.record_feed import (FED_TOPIC_PRODUCER, FEED_QOS, MalformedBatch, RecordFeedParameters,
+                                       decode_batch, feed_topic)
 from panto_msgs_py.ros_clock import StampClock, default_use_sim_time, steady_clock
 from panto_msgs_py.ros_convert import diagnostic_counts_msg
 from panto_msgs_py.ros_node import declare_node_parameters, run_node
@@ -63,7 +71,7 @@ READY_LOG = 'recording'
 
 
 @dataclasses.dataclass(frozen=True)
-class RecorderParameters(ScenarioParameters):
+class RecorderParameters(ScenarioParameters, RecordFeedParameters):
     """Parameters of the ``recorder`` node (the scenario ones describe the run in the metadata)."""
 
     output: str = param_field(REQUIRED, 'MCAP file to write (parent directories are created)', read_only=True)
@@ -138,14 +146,25 @@ class RecorderNode(Node):
         # its own /clock subscription (recorded) sets the node's clock, when it records /clock
         wanted_names = {topics.topic_spec(name).name for name in wanted}
         self.sim_clock = StampClock(self) if topics.CLOCK in wanted_names else None
-        for name in wanted:
-            spec = topics.topic_spec(name)
-            callback = self._on_gain if spec.name == topics.CONTROLLER_GAIN else self._writer_for(spec.name)
-            self._raw_subscriptions.append(self.create_subscription(msg_class(spec), spec.name, callback,
-                                                                qos_profile(spec), raw=True))
         self.topics = [topics.topic_spec(name).name for name in wanted]
-        self._loop_subscriptions = [sub for sub, name in zip(self._raw_subscriptions, self.topics)
-                                    if name != topics.DIAGNOSTICS and topics.TOPICS[name].qos.durability == 'volatile']
+        self.malformed_batches = 0
+        self._loop_subscriptions = []
+        feeds = {}                                    # producer -> {topic: writer} of the topics it feeds
+        for name in self.topics:
+            spec = topics.TOPICS[name]
+            if p.record_feed and name in FED_TOPIC_PRODUCER:
+                feeds.setdefault(FED_TOPIC_PRODUCER[name], {})[name] = self._writer_for(name)
+                continue
+            callback = self._on_gain if spec.name == topics.CONTROLLER_GAIN else self._writer_for(spec.name)
+            subscription = self.create_subscription(msg_class(spec), spec.name, callback, qos_profile(spec), raw=True)
+            self._raw_subscriptions.append(subscription)
+            if name != topics.DIAGNOSTICS and spec.qos.durability == 'volatile':
+                self._loop_subscriptions.append(subscription)
+        for producer, writers in feeds.items():
+            subscription = self.create_subscription(UInt8MultiArray, feed_topic(producer), self._feed_reader(writers),
+                                                    qos_profile(FEED_QOS), raw=True)
+            self._raw_subscriptions.append(subscription)
+            self._loop_subscriptions.append(subscription)
         self.unmatched_loop_topics = None
         spec = topics.TOPICS[topics.DIAGNOSTICS]
         self._status_pub = self.create_publisher(msg_class(spec), topics.DIAGNOSTICS, qos_profile(spec))
@@ -178,6 +197,22 @@ class RecorderNode(Node):
             if counts_as_activity:
                 self._seen()
         return on_message
+
+    def _feed_reader(self, writers):
+        """A feed's batches into the writers of the topics it carries (others in it are not recorded)."""
+        def on_batch(data):
+            try:
+                records = decode_batch(data)
+            except MalformedBatch as error:
+                self.malformed_batches += 1
+                if self.malformed_batches == 1 or self.malformed_batches % 1000 == 0:
+                    self.get_logger().warning(f'malformed_batches #{self.malformed_batches}: {error}')
+                return
+            for topic, payload in records:
+                writer = writers.get(topic)
+                if writer is not None:
+                    writer(payload)
+        return on_batch
 
     def _on_gain(self, data):
         self.recorder.write_cdr(topics.CONTROLLER_GAIN, data, self.get_clock().now().nanoseconds)
@@ -255,7 +290,9 @@ class RecorderNode(Node):
         total = sum(counts.values())
         how = 'closed on signal' if closed_by_signal else 'closed'
         self.get_logger().info(f'{total} messages on {len(counts)} topics written to {self.recorder.path} ({how}; '
-                               f'{self.recorder.dropped_after_close} dropped after close)')
+                               f'{self.recorder.dropped_after_close} dropped after close'
+                               + (f'; {self.malformed_batches} malformed feed batches skipped' if self.malformed_batches
+                                  else '') + ')')
 
     def destroy_node(self):
         self.close()

@@ -17,14 +17,16 @@ from panto_msgs_py.fault_spec import FaultsParameters, load_faults
 from panto_msgs_py.ros_clock import default_use_sim_time, StampClock
 from panto_msgs_py.ros_convert import deserialize
 from panto_msgs_py.ros_diagnostics import Diagnostics
+from panto_msgs_py.record_feed import RecordFeedParameters
 from panto_msgs_py.ros_node import declare_node_parameters, run_node, say
+from panto_msgs_py.ros_record_feed import RecordFeed, StepPublisher
 from panto_msgs_py.ros_topics import msg_class, qos_profile
 from panto_msgs_py.scenario_params import check_dt_ns, ScenarioParameters
 from panto_sim.sensors import SensorSettings, SensorStage
 
 
 @dataclasses.dataclass(frozen=True)
-class SensorParameters(ScenarioParameters, SensorSettings, FaultsParameters):
+class SensorParameters(ScenarioParameters, SensorSettings, FaultsParameters, RecordFeedParameters):
     """Parameters of the ``sensors`` node: the scenario and :class:`~panto_sim.sensors.SensorSettings`."""
 
 
@@ -43,8 +45,8 @@ class SensorNode(Node):
         self.last_ns = None
         self.measured = 0
         self.diag = Diagnostics(self, ('malformed_states', 'out_of_order_states'))
-        spec = topics.TOPICS[topics.DISPLACEMENT]
-        self._pub = self.create_publisher(msg_class(spec), topics.DISPLACEMENT, qos_profile(spec))
+        self.feed = RecordFeed(self, 'sensors', p.record_feed)
+        self._pub = StepPublisher(self, topics.DISPLACEMENT, self.feed)
         self._state_codec = cdr.JointStateCodec(self.names, velocity=True)   # raw CDR in and out
         self._y_codec = cdr.JointStateCodec(self.names)
         self.sim_clock = StampClock(self)     # sim time from the states' stamps, not from /clock
@@ -80,6 +82,7 @@ class SensorNode(Node):
 
     def finish(self):
         self.diag.publish()
+        self.feed.flush()
         say(self, f'{self.measured} measurements; {self.diag.summary()}')
 
 

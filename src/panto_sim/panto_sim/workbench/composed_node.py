@@ -5,9 +5,17 @@ component_container`` + four ``ros2 component load``): the same node classes, na
 parameters as ``--deploy processes``, each node still a node of the graph (``ros2 node list``
 shows ``/plant``, ``/sensors``, ``/estimator``, ``/controller``; the recorder, Foxglove or a test
 subscribe to their topics from outside), spun by ONE executor in one thread. What is saved is the
-hop between processes: a message between two of the four still goes through DDS, but no process
-switch and no second core are needed to answer it (issue 11: 0.56 ms against 1.1-1.2 ms per
-lock-step step with four processes).
+hop between processes, and with it DDS between the four: a loop message from one of them to
+another is handed over in-process (panto_msgs_py.ros_local_bus.LocalBus, the counterpart of
+rclcpp's intra-process comms), and goes out on DDS only while someone outside the process
+subscribes to it. With the recorder on its record feeds (config/sil.yaml ``record_feed``) no
+per-step message crosses DDS at all.
+
+The spin loop runs the bus's queue (the loop's chain: state -> sensors -> estimator -> controller
+-> plant -> next state ...) and gives the executor a turn (timers, DDS from outside) whenever the
+queue is empty, and at least every ``EXECUTOR_TURN_S`` of wall time while it is not (a lock-step
+chain never empties it): an executor turn costs ~90 us, so taking one per step would cost a
+sixth of the step.
 
 ``panto-graph --ros-args --params-file config/sil.yaml ...`` (scripts/run_sil.sh --deploy composed):
 one ``rclpy.init`` reads the command line for all four; each node takes its own block of the same
@@ -29,6 +37,7 @@ error (:func:`apply_scheduling`).
 """
 import os
 import sys
+import time
 
 import rclpy
 from rclpy.executors import ExternalShutdownException
@@ -37,6 +46,8 @@ from panto_controller.controller_node import ControllerNode
 from panto_estimator.estimator_node import EstimatorNode
 from panto_msgs_py.errors import EXIT_BAD_INPUT, PantoInputError
 from panto_msgs_py.profiling import CallbackTimer, start_profile, stop_profile
+from panto_msgs_py.record_feed import FED_TOPIC_PRODUCER
+from panto_msgs_py.ros_local_bus import LocalBus
 from panto_msgs_py.ros_node import make_executor
 from panto_sim.plant_node import PlantNode
 from panto_sim.sensor_node import SensorNode
@@ -45,6 +56,11 @@ PROG = 'panto-graph'
 # The plant first: a refused plant parameter (the scenario's limits) is reported before the
 # controller synthesises its gain; the same order as run_sil.sh starts the processes.
 NODE_CLASSES = (PlantNode, SensorNode, EstimatorNode, ControllerNode)
+# 2 ms: timers of the nodes (diagnostics 1 s, record feeds 50 ms, the lock-step watchdog tick 10 ms)
+# stay on time while the lock-step chain keeps the bus busy, for ~5 % of the wall time.
+EXECUTOR_TURN_S = 0.002
+# the loop's per-step topics: what the bus hands over in-process (diagnostics and the gain stay on DDS)
+LOCAL_TOPICS = tuple(FED_TOPIC_PRODUCER)
 
 
 def apply_scheduling(environ=None, log=None):
@@ -104,8 +120,8 @@ def run_composed(args=None, node_classes=NODE_CLASSES, prog=PROG):
         profiler = start_profile()
         if timing is not None:
             timing.start()
-        while rclpy.ok() and not plant.done:
-            executor.spin_once(timeout_sec=0.05)
+        bus = LocalBus(nodes, LOCAL_TOPICS)
+        spin_composed(executor, bus, lambda: plant.done)
         status = plant.exit_code
     except (KeyboardInterrupt, ExternalShutdownException):
         status = nodes[0].exit_code if nodes else 0
@@ -132,6 +148,19 @@ def run_composed(args=None, node_classes=NODE_CLASSES, prog=PROG):
             executor.shutdown()
         rclpy.try_shutdown()
     return status
+
+
+def spin_composed(executor, bus, done):
+    """Run the bus's deliveries and the executor's events until ``done()`` (or the context shuts down)."""
+    next_turn = 0.0
+    while rclpy.ok() and not done():
+        if bus.pending:
+            bus.deliver(budget=8)
+            now = time.monotonic()
+            if now < next_turn:
+                continue
+            next_turn = now + EXECUTOR_TURN_S
+        executor.spin_once(timeout_sec=0.0 if bus.pending else 0.05)
 
 
 def main(args=None):
