@@ -20,7 +20,7 @@ from panto_msgs_py import topics
 from panto_msgs_py.recording import read_run
 from panto_sim.loop_latency import BATCH_INSTANTS
 from panto_sim.workbench import Scenario, run
-from panto_sim.workbench.composed_node import apply_scheduling
+from panto_msgs_py.scheduling import apply_scheduling
 from panto_testing import REPO
 
 SCRIPT = REPO / 'scripts' / 'run_sil.sh'
@@ -143,5 +143,7 @@ def test_scheduling_hints_are_applied_where_the_os_allows_and_never_required():
         assert len(warnings) == 2 and "PANTO_CPU='first' not applied" in warnings[0]
         assert "PANTO_NICE='high' not applied" in warnings[1]
         assert apply_scheduling({}, warnings.append) == {} and len(warnings) == 2
+        assert apply_scheduling({'PANTO_RT_PRIORITY': '0'}, warnings.append) == {}
+        assert "PANTO_RT_PRIORITY='0' not applied (allowed range is 1..99)" in warnings[2]
     finally:
         os.sched_setaffinity(0, before)

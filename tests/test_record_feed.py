@@ -190,3 +190,26 @@ def test_local_bus_delivers_in_process_once_and_keeps_outside_traffic():
             executor.shutdown()
             for node in (source, sink):
                 node.destroy_node()
+
+
+def test_local_bus_keeps_the_newest_depth_messages_of_a_slow_subscription():
+    import rclpy
+    from rclpy.qos import QoSProfile
+    from std_msgs.msg import UInt8MultiArray
+
+    from panto_msgs_py.ros_local_bus import LocalBus
+    from panto_msgs_py.ros_node import ros_context
+
+    with ros_context() as context:
+        node = rclpy.create_node('plant', context=context)
+        publisher = node.create_publisher(UInt8MultiArray, T.CONTACT_FORCE, QoSProfile(depth=3))
+        got = []
+        node.create_subscription(UInt8MultiArray, T.CONTACT_FORCE, got.append, QoSProfile(depth=3), raw=True)
+        bus = LocalBus([node], [T.CONTACT_FORCE])
+        payloads = [cdr.WrenchZCodec(T.COLLECTOR_FRAME).encode(k, float(k)) for k in range(5)]
+        for payload in payloads:
+            publisher.publish(payload)
+        assert bus.deliver() == 3 and got == payloads[2:] and bus.dropped == 2 and bus.pending == 0
+        publisher.publish(payloads[0])                       # below the depth again: nothing dropped
+        assert bus.deliver() == 1 and got[-1] == payloads[0] and bus.dropped == 2
+        node.destroy_node()

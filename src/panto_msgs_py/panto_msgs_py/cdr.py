@@ -118,16 +118,22 @@ class _Encoder:
         self._doubles = layout.doubles
         self._template = layout.template()
         self._stamped = stamped
+        # one struct per value block: packing a flat sequence is ~5x faster than numpy for the
+        # handful of doubles of a loop message (the same IEEE bytes)
+        self._packers = [(offset, count, struct.Struct(f'<{count}d').pack_into) for offset, count in layout.doubles]
 
     def encode_blocks(self, t_ns, blocks):
         out = bytearray(self._template)
         if self._stamped:
             _stamp_into(out, t_ns)
-        for (offset, count), values in zip(self._doubles, blocks):
-            block = np.ascontiguousarray(values, dtype='<f8').reshape(-1)
-            if block.size != count:
-                raise ValueError(f'{block.size} values for {count} names')
-            out[offset:offset + 8 * count] = block.tobytes()
+        for (offset, count, pack_into), values in zip(self._packers, blocks):
+            try:
+                pack_into(out, offset, *values)
+            except (struct.error, TypeError):       # not a flat sequence of count numbers: numpy says why
+                block = np.ascontiguousarray(values, dtype='<f8').reshape(-1)
+                if block.size != count:
+                    raise ValueError(f'{block.size} values for {count} names') from None
+                out[offset:offset + 8 * count] = block.tobytes()
         return bytes(out)
 
     def _matches(self, data):

@@ -38,6 +38,9 @@ def steady_clock():
     return Clock(clock_type=ClockType.STEADY_TIME)
 
 
+PUSH_PERIOD_NS = 10_000_000     # StampClock: the node's ROS clock follows the stamps to 10 ms of sim time
+
+
 class StampClock:
     """A node's sim time from the stamps it handles, instead of rclpy's ``/clock`` subscription.
 
@@ -52,6 +55,7 @@ class StampClock:
 
     def __init__(self, node):
         self.t_ns = -1
+        self._pushed_ns = -PUSH_PERIOD_NS
         self._clock = None
         if node.get_parameter('use_sim_time').value:
             source = time_source(node)
@@ -65,8 +69,16 @@ class StampClock:
         return self._clock is not None
 
     def advance(self, t_ns):
-        """The node's clock now reads ``t_ns`` (never backwards)."""
+        """The node's clock now reads ``t_ns`` (never backwards), to within ``PUSH_PERIOD_NS``.
+
+        Setting rclpy's clock costs ~10 us (a Time object and an rcl call), five nodes per step in a
+        composed graph; the clock is read only for diagnostics stamps (every timer of a panto node
+        runs on the steady clock, every loop message carries its own t_k), so it is set once per
+        10 ms of sim time: ``ros2 bag play --clock`` publishes /clock at 40 Hz for the same reason.
+        :attr:`t_ns` is always the newest stamp.
+        """
         if t_ns > self.t_ns:
             self.t_ns = t_ns
-            if self._clock is not None:
+            if self._clock is not None and t_ns - self._pushed_ns >= PUSH_PERIOD_NS:
+                self._pushed_ns = t_ns
                 self._clock.set_ros_time_override(Time(nanoseconds=t_ns, clock_type=ClockType.ROS_TIME))

@@ -26,6 +26,8 @@ import collections
 
 from rclpy.serialization import deserialize_message, serialize_message
 
+from panto_msgs_py.ros_record_feed import SubscriberCount
+
 # A DDS copy that never arrives (an outside subscriber that left meanwhile) must not grow the memory.
 _EXPECTED_COPIES_LIMIT = 4096
 
@@ -40,6 +42,12 @@ class _LocalSubscription:
         self.msg_type = subscription.msg_type
         self.expected_copies = collections.Counter()
         self.order = collections.deque()
+        # KEEP_LAST depth, as DDS keeps it: a subscription that falls behind (paced mode under
+        # overload) loses its oldest queued messages, not the newest, and the queue stays bounded
+        self.depth = subscription.qos_profile.depth or 1
+        self.queued = 0
+        self.to_skip = 0
+        self.dropped = 0
         subscription.callback = self.from_dds
 
     def expect_copy(self, payload):
@@ -90,21 +98,28 @@ class LocalBus:
                 if subscriptions:
                     self._attach(publisher, [wrapped.setdefault(id(s), _LocalSubscription(s)) for s in subscriptions])
                     self.topics.append(publisher.topic_name)
+        self._subscriptions = list(wrapped.values())
 
     def _attach(self, publisher, subscriptions):
         publish_on_dds = publisher.publish
         queue = self._queue
         local_count = len(subscriptions)
+        subscribers = SubscriberCount(publisher)
         bus = self
 
         def publish(payload):
-            outside = publisher.get_subscription_count() > local_count
+            outside = subscribers() > local_count
             if outside:
                 publish_on_dds(payload)
                 bus.published_outside += 1
             for subscription in subscriptions:
                 if outside:
                     subscription.expect_copy(payload if isinstance(payload, bytes) else serialize_message(payload))
+                if subscription.queued >= subscription.depth:
+                    subscription.to_skip += 1           # its oldest queued message goes (FIFO: the next one of it)
+                    subscription.dropped += 1
+                else:
+                    subscription.queued += 1
                 queue.append((subscription, payload))
 
         publisher.publish = publish
@@ -113,12 +128,21 @@ class LocalBus:
     def pending(self):
         return len(self._queue)
 
+    @property
+    def dropped(self):
+        """Messages dropped because a subscription's queue was full (its QoS depth), over all subscriptions."""
+        return sum(subscription.dropped for subscription in self._subscriptions)
+
     def deliver(self, budget=None):
         """Run queued deliveries in order (those they enqueue too), at most ``budget`` of them; returns the count."""
         queue = self._queue
         done = 0
         while queue and (budget is None or done < budget):
             subscription, payload = queue.popleft()
+            if subscription.to_skip:
+                subscription.to_skip -= 1
+                continue
+            subscription.queued -= 1
             subscription.callback(subscription.convert(payload))
             done += 1
         self.delivered += done

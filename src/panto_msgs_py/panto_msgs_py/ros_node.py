@@ -25,6 +25,7 @@ while the context is shut down fails with ``RCLError: ... context is invalid``: 
 that is the stop, not an error.
 """
 import contextlib
+import gc
 import os
 import signal
 import sys
@@ -42,6 +43,7 @@ from panto_msgs_py.param_schema import parameter_specs
 from panto_msgs_py.profiling import CallbackTimer, start_profile, stop_profile
 from panto_msgs_py.ros_clock import parameter_overrides
 from panto_msgs_py.ros_params import declare_from_dataclass
+from panto_msgs_py.scheduling import apply_scheduling
 
 
 def say(node, text):
@@ -157,6 +159,15 @@ class _StopSignals:
             signal.signal(signum, handler)
 
 
+def freeze_setup_objects():
+    """Collect once, then keep everything built so far (imports, the catenary, the gain synthesis) out of
+    the garbage collector's view (``gc.freeze``): a full collection during the run then scans only what
+    the run allocates. Without it one gen-2 pass over the set-up took 40 ms in a paced run: 40 late steps.
+    """
+    gc.collect()
+    gc.freeze()
+
+
 def run_node(node_class, args=None, prog=None, drive=None):
     """The Jazzy ``main()`` shape around ``node_class(argv=...)``; returns the exit status.
 
@@ -187,6 +198,7 @@ def _run_node(node_class, argv, prog, drive, stop):
         return EXIT_BAD_INPUT
     node = profiler = None
     status = 0
+    apply_scheduling(prog=prog)
     timing = CallbackTimer() if os.environ.get('PANTO_TIMING') else None
     if timing is not None:
         timing.install(node_class)
@@ -205,6 +217,7 @@ def _run_node(node_class, argv, prog, drive, stop):
                 return stop.status(0) or 128 + signal.SIGINT
             raise
         stop.interruptible = False
+        freeze_setup_objects()
         executor = make_executor(os.environ.get('PANTO_EXECUTOR', 'events'), rclpy.get_default_context())
         executor.add_node(node)
         profiler = start_profile()

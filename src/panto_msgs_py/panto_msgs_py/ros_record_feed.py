@@ -1,4 +1,6 @@
 """The rclpy side of the record feed (panto_msgs_py.record_feed): a producer's feed and its per-step publishers."""
+import time
+
 from std_msgs.msg import UInt8MultiArray
 
 from panto_msgs_py import topics
@@ -29,6 +31,8 @@ class RecordFeed:
             self.flush()
 
     def flush(self):
+        if not self.enabled:
+            return
         batch = self._batcher.take()
         if batch is None:
             return
@@ -39,26 +43,49 @@ class RecordFeed:
             pass
 
 
+# How long a publisher's count of matched subscribers is trusted: a subscriber that appears gets
+# the messages from at most this much later on (DDS discovery itself takes longer), and the count,
+# ~1.5 us per call, is not asked several times per step.
+SUBSCRIBER_RECHECK_S = 0.02
+
+
+class SubscriberCount:
+    """``publisher.get_subscription_count()``, asked at most once per ``SUBSCRIBER_RECHECK_S``."""
+
+    def __init__(self, publisher):
+        self._ask = publisher.get_subscription_count
+        self._count = 0
+        self._until = 0.0
+
+    def __call__(self):
+        now = time.monotonic()
+        if now >= self._until:
+            self._count = self._ask()
+            self._until = now + SUBSCRIBER_RECHECK_S
+        return self._count
+
+
 class StepPublisher:
     """A per-step topic of a producer: CDR bytes to its subscribers (when there are any) and to the feed.
 
     Without subscribers nothing is published (``ros2 topic echo`` or a bag recorder subscribing makes
-    it publish again at once); the feed, when enabled, gets every message either way.
+    it publish again within SUBSCRIBER_RECHECK_S); the feed, when enabled, gets every message either way.
     """
 
     def __init__(self, node, name, feed):
         spec = topics.TOPICS[name]
         self.name = name
         self.publisher = node.create_publisher(msg_class(spec), name, qos_profile(spec))
+        self.subscribers = SubscriberCount(self.publisher)
         self._feed = feed if feed.enabled else None
 
     @property
     def wanted(self):
         """Whether anybody takes the message (a subscriber, or the feed): build it only then."""
-        return self._feed is not None or self.publisher.get_subscription_count() > 0
+        return self._feed is not None or self.subscribers() > 0
 
     def publish(self, payload):
         if self._feed is not None:
             self._feed.add(self.name, payload)
-        if self.publisher.get_subscription_count():
+        if self.subscribers():
             self.publisher.publish(payload)

@@ -2,7 +2,7 @@
 renames one fails here, by name, instead of silently degrading a run."""
 from rclpy.parameter import Parameter
 
-from panto_msgs_py.ros_clock import StampClock, default_use_sim_time, parameter_overrides, time_source
+from panto_msgs_py.ros_clock import PUSH_PERIOD_NS, StampClock, default_use_sim_time, parameter_overrides, time_source
 
 
 def test_parameter_overrides_are_the_nodes_command_line_values(make_node):
@@ -35,6 +35,11 @@ def test_time_source_is_there_and_stamp_clock_detaches_it(make_node):
     assert node.get_clock().now().nanoseconds == 1_234_000_000
     clock.advance(1_000)                                          # never backwards
     assert clock.t_ns == 1_234_000_000 and node.get_clock().now().nanoseconds == 1_234_000_000
+    # the ROS clock follows to within PUSH_PERIOD_NS (10 ms): set again only once that much has passed
+    clock.advance(1_234_000_000 + PUSH_PERIOD_NS - 1)
+    assert clock.t_ns == 1_243_999_999 and node.get_clock().now().nanoseconds == 1_234_000_000
+    clock.advance(1_234_000_000 + PUSH_PERIOD_NS)
+    assert node.get_clock().now().nanoseconds == 1_244_000_000
 
 
 def test_stamp_clock_leaves_wall_time_alone(make_node):

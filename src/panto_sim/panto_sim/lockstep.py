@@ -199,7 +199,14 @@ class LockstepScheduler:
 
     def _paced(self, now):
         s = self.settings
-        due = int((now - self.started_wall) * s.real_time_factor / s.dt_s)
+        # The plant is stepped to the control instant NEAREST to the wall clock, not the last one
+        # passed: the ticks run at the control period from the start of the run, i.e. on the due
+        # times themselves, and rounding down would make every tick that fires a little early take
+        # no step and the next one two, the second before its force could arrive (33 % late
+        # commands measured at 1 kHz with a 0.4 ms loop). Rounding to the nearest instant leaves
+        # half a control period of timer jitter on either side.
+        periods = (now - self.started_wall) * s.real_time_factor / (s.dt_s * s.control_period_steps)
+        due = int(periods + 0.5) * s.control_period_steps
         while not self.done and self.step < min(due, s.last_step):
             k = self.step
             if k % s.control_period_steps == 0:

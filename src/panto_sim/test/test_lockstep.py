@@ -206,6 +206,25 @@ def test_paced_steps_on_the_wall_clock_with_the_latest_force_and_counts_late_ins
     assert h.scheduler.done and h.scheduler.step == 10
 
 
+@pytest.mark.parametrize('jitter_s', [-0.05, 0.05])
+def test_paced_ticks_with_jitter_take_one_control_period_each_and_an_answered_loop_is_never_late(jitter_s):
+    # ticks on the due times of the control instants (as the node's timer runs), each a little early
+    # or late: every tick takes exactly one control period (two steps), never none then four, so a
+    # force answering each instant before the next tick is never late. Rounding down instead
+    # (int(periods)) takes no step on every early tick: this test then fails.
+    h = Harness(mode='paced', control_period_steps=2, last_step=40, real_time_factor=1.0)
+    h.start()                                         # control period: 2 steps = 0.5 s wall
+    start = h.now
+    h.answer(0, 0.0)                                  # the initial state's force
+    for instant in range(1, 21):
+        h.now = start + 0.5 * instant + (jitter_s if instant % 2 else -jitter_s)
+        h.scheduler.tick()
+        assert h.scheduler.step == 2 * instant
+        h.answer(2 * instant, float(instant))         # the loop answers the new state before the next tick
+    assert 'late_commands' not in h.counts and h.scheduler.done
+    assert h.commands == [0.0, 0.0] + [float(i) for i in range(1, 20) for _ in range(2)]
+
+
 def test_no_force_at_all_for_give_up_after_s_ends_the_run_after_the_fallbacks():
     # a dead loop (no controller): 0 N fallbacks every actuator_timeout_s, then one line and the end
     h = Harness(control_period_steps=1, last_step=1000, actuator_timeout_s=5.0, give_up_after_s=30.0)

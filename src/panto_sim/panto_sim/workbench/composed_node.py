@@ -30,10 +30,9 @@ Why here: only panto_sim/workbench/ may import panto_estimator and panto_control
 (tests/test_layering.py), and rclpy only in *_node.py; this is the workbench's second console
 entry (``panto-graph``) beside ``panto``.
 
-Scheduling (paced real time): ``PANTO_CPU`` = a CPU list (``1`` or ``0,1``) pins the process
-(os.sched_setaffinity) and ``PANTO_NICE`` = an increment (negative needs CAP_SYS_NICE) sets its
-priority (os.nice); both are optional, Linux-only, and a refusal by the OS is a warning, never an
-error (:func:`apply_scheduling`).
+Scheduling (paced real time): ``PANTO_CPU``, ``PANTO_NICE`` and ``PANTO_RT_PRIORITY`` (SCHED_FIFO)
+in the environment pin / renice / prioritise the process (panto_msgs_py.scheduling.apply_scheduling,
+as every node process does); optional, and a refusal by the OS is a warning, never an error.
 """
 import os
 import sys
@@ -48,7 +47,8 @@ from panto_msgs_py.errors import EXIT_BAD_INPUT, PantoInputError
 from panto_msgs_py.profiling import CallbackTimer, start_profile, stop_profile
 from panto_msgs_py.record_feed import FED_TOPIC_PRODUCER
 from panto_msgs_py.ros_local_bus import LocalBus
-from panto_msgs_py.ros_node import make_executor
+from panto_msgs_py.ros_node import freeze_setup_objects, make_executor
+from panto_msgs_py.scheduling import apply_scheduling
 from panto_sim.plant_node import PlantNode
 from panto_sim.sensor_node import SensorNode
 
@@ -63,32 +63,6 @@ EXECUTOR_TURN_S = 0.002
 LOCAL_TOPICS = tuple(FED_TOPIC_PRODUCER)
 
 
-def apply_scheduling(environ=None, log=None):
-    """``PANTO_CPU`` (affinity) and ``PANTO_NICE`` (priority), where the OS offers them; never required.
-
-    Returns what was applied, e.g. ``{'cpus': [1], 'nice': -5}``; a bad value or a refusal is one
-    warning line through ``log`` (default stderr), and the run goes on unpinned.
-    """
-    environ = os.environ if environ is None else environ
-    log = log or (lambda line: print(f'{PROG}: warning: {line}', file=sys.stderr, flush=True))
-    applied = {}
-    cpus = environ.get('PANTO_CPU', '').strip()
-    if cpus:
-        try:
-            wanted = {int(part) for part in cpus.split(',')}
-            os.sched_setaffinity(0, wanted)
-            applied['cpus'] = sorted(os.sched_getaffinity(0))
-        except (ValueError, OSError, AttributeError) as error:
-            log(f'PANTO_CPU={cpus!r} not applied ({error}); running on every CPU')
-    nice = environ.get('PANTO_NICE', '').strip()
-    if nice:
-        try:
-            applied['nice'] = os.nice(int(nice))
-        except (ValueError, OSError) as error:
-            log(f'PANTO_NICE={nice!r} not applied ({error}); running at the default priority')
-    return applied
-
-
 def run_composed(args=None, node_classes=NODE_CLASSES, prog=PROG):
     """Build ``node_classes`` in one context with the same argv, spin them on one executor until the
     first (the plant) is done; returns its exit status (2 for a refused parameter)."""
@@ -98,7 +72,7 @@ def run_composed(args=None, node_classes=NODE_CLASSES, prog=PROG):
     except Exception as error:      # malformed --ros-args: rcl's message, one line
         print(f'{prog}: error: {" ".join(str(error).split())}', file=sys.stderr)
         return EXIT_BAD_INPUT
-    apply_scheduling()
+    apply_scheduling(prog=prog)
     timing = CallbackTimer() if os.environ.get('PANTO_TIMING') else None
     if timing is not None:
         for node_class in node_classes:
@@ -114,6 +88,7 @@ def run_composed(args=None, node_classes=NODE_CLASSES, prog=PROG):
             refused = True          # the nodes built so far never ran: no summaries, as a node refused alone
             return EXIT_BAD_INPUT
         plant = nodes[0]
+        freeze_setup_objects()
         executor = make_executor(os.environ.get('PANTO_EXECUTOR', 'events'), rclpy.get_default_context())
         for node in nodes:
             executor.add_node(node)
@@ -123,6 +98,9 @@ def run_composed(args=None, node_classes=NODE_CLASSES, prog=PROG):
         bus = LocalBus(nodes, LOCAL_TOPICS)
         spin_composed(executor, bus, lambda: plant.done)
         status = plant.exit_code
+        if bus.dropped:         # only a paced run that fell behind: the oldest queued inputs went, as DDS drops them
+            print(f'{prog}: {bus.dropped} in-process messages dropped (a subscription queue at its QoS depth)',
+                  file=sys.stderr)
     except (KeyboardInterrupt, ExternalShutdownException):
         status = nodes[0].exit_code if nodes else 0
     except Exception:
