@@ -12,8 +12,8 @@ control rate (``--control-period-steps`` 1 = 1 kHz, 2 = 500 Hz): real-time facto
 per control instant), latency samples / control instants, the controller's stale episodes, sigma(F)
 and its deviation from the lock-step run of the same deployment and rate (same seed), and the
 1-minute load average before each run (the machine is shared: numbers under load are upper bounds).
-``PANTO_CPU`` / ``PANTO_NICE`` in the environment pin / renice the composed process
-(panto_sim.workbench.composed_node.apply_scheduling).
+``PANTO_CPU`` / ``PANTO_NICE`` / ``PANTO_RT_PRIORITY`` in the environment pin / renice / run under
+SCHED_FIFO every process of the graph (panto_msgs_py.scheduling.apply_scheduling).
 
 ``--ring-floor``: the real-time factor of the 4-process graph in lock-step at 1 kHz, and its per-step
 overhead against the rclpy 4-hop ring floor measured on the spot (same executor, same machine).

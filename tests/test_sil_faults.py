@@ -123,6 +123,7 @@ class _KillSwitch:
 
 def test_sigkilled_sensors_process_plant_falls_back_controller_goes_passive(tmp_path):
     from panto_msgs_py import topics as T
+    from panto_msgs_py.record_feed import FEED_MAX_RECORDS
     from panto_msgs_py.recording import read_run
     output, ready = tmp_path / 'run.mcap', tmp_path / 'recorder.ready'
     graph = _Processes(tmp_path, ['--params-file', str(SIL), '--params-file', str(_flags(tmp_path, output, ready))])
@@ -175,8 +176,13 @@ def test_sigkilled_sensors_process_plant_falls_back_controller_goes_passive(tmp_
     steps = np.arange(summary['steps'] + 1) * DT_NS
     for topic in (T.CLOCK, T.PANTOGRAPH_STATE, T.CONTACT_FORCE, T.APPLIED_FORCE):
         np.testing.assert_array_equal(run[topic]['t_ns'], steps)
-    for topic in (T.DISPLACEMENT, T.ESTIMATOR_STATE):
-        np.testing.assert_array_equal(run[topic]['t_ns'], steps[:last_measured + 1])
+    np.testing.assert_array_equal(run[T.ESTIMATOR_STATE]['t_ns'], steps[:last_measured + 1])
+    # the killed sensors' own messages: a gap-free prefix; with record_feed (config/sil.yaml) the batch
+    # not yet sent when SIGKILL came is lost from the recording (at most FEED_MAX_RECORDS messages, in
+    # practice FEED_PERIOD_S of them), while the estimator had every one of them (its estimates above)
+    measured = run[T.DISPLACEMENT]['t_ns']
+    np.testing.assert_array_equal(measured, steps[:len(measured)])
+    assert last_measured + 1 - FEED_MAX_RECORDS <= len(measured) <= last_measured + 1
     answered = np.concatenate([steps[:last_measured + 1], steps[passive_from:]])
     np.testing.assert_array_equal(run[T.ACTUATOR_FORCE]['t_ns'], answered)
     assert not np.any(run[T.ACTUATOR_FORCE]['z'][last_measured + 1:])          # passive: 0 N

@@ -265,7 +265,7 @@ class ControllerNode(Node):
 
     def finish(self):
         self.diag.publish()
-        self.feed.flush()
+        self.feed.close()
         ages = ', '.join(f'{age}: {n}' for age, n in sorted(self.estimate_age_periods.items()))
         say(self, f'{self.commands} commands; {self.diag.summary()}; estimate age in control periods: {{{ages}}}')
 

@@ -147,7 +147,7 @@ class EstimatorNode(Node):
 
     def finish(self):
         self.diag.publish()
-        self.feed.flush()
+        self.feed.close()
         say(self, f'{self.estimates} estimates; {self.diag.summary()}')
 
 

@@ -228,6 +228,40 @@ def encode_float64_multi_array(dims, data, data_offset=0):
     return _float64_multi_array(dims, data.size, int(data_offset)).encode_blocks(None, [data])
 
 
+def encode_diagnostic_counts(t_ns, node_name, counts, message=''):
+    """CDR of the ``diagnostic_msgs/DiagnosticArray`` of ros_convert.diagnostic_counts_msg (one status:
+    level OK when every count is 0, else WARN; the counts as sorted key/value strings; hardware id
+    ``panto``). Built from bytes: a typed DiagnosticArray publish costs ~200 us per node and second,
+    and the five nodes' heartbeats falling in one executor turn were two late steps every second
+    in a paced run."""
+    counts = {str(key): int(value) for key, value in counts.items()}
+    level = 0 if not any(counts.values()) else 1            # DiagnosticStatus.OK / WARN
+    out = bytearray(CDR_LE_HEADER)
+    out += _STAMP.pack(*sec_nanosec_from_ns(t_ns))
+
+    def string(text):
+        out.extend(b'\x00' * (-(len(out) - 4) % 4))
+        data = text.encode('utf-8') + b'\x00'
+        out.extend(_UINT32.pack(len(data)))
+        out.extend(data)
+
+    def uint32(value):
+        out.extend(b'\x00' * (-(len(out) - 4) % 4))
+        out.extend(_UINT32.pack(value))
+
+    string('')                                              # header.frame_id
+    uint32(1)                                               # one status
+    out.append(level)                                       # byte: no alignment
+    string(node_name)
+    string(message or ('ok' if level == 0 else 'messages dropped'))
+    string('panto')
+    uint32(len(counts))
+    for key, value in sorted(counts.items()):
+        string(key)
+        string(str(value))
+    return bytes(out)
+
+
 # ------------------------------------------------------------------------------------- codecs
 
 class JointStateCodec(_Encoder):

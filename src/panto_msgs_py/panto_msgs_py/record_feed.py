@@ -46,8 +46,8 @@ _HEADER = b'\x00\x01\x00\x00'           # CDR little endian
 class RecordFeedParameters:
     """The ``record_feed`` parameter of the producers and the recorder (config/sil.yaml sets it for all)."""
 
-    record_feed: bool = param_field(False, 'producers: also batch every per-step message into <node>/record_feed; '
-                                           'recorder: record the loop from those feeds (fewer messages per step)',
+    record_feed: bool = param_field(True, 'producers: also batch every per-step message into <node>/record_feed; '
+                                          'recorder: record the loop from those feeds (fewer messages per step)',
                                     read_only=True)
 
 

@@ -1,7 +1,7 @@
 """Counts of a node's refused and missing inputs, on ``/diagnostics``, in the log and at exit."""
 from panto_msgs_py import topics
+from panto_msgs_py.cdr import encode_diagnostic_counts
 from panto_msgs_py.ros_clock import steady_clock
-from panto_msgs_py.ros_convert import diagnostic_counts_msg
 from panto_msgs_py.ros_topics import msg_class, qos_profile
 
 
@@ -31,8 +31,8 @@ class Diagnostics:
 
     def publish(self):
         try:
-            stamp = self.node.get_clock().now().to_msg()
-            self._pub.publish(diagnostic_counts_msg(stamp, self.node.get_name(), self.counts, self.message))
+            t_ns = self.node.get_clock().now().nanoseconds
+            self._pub.publish(encode_diagnostic_counts(t_ns, self.node.get_name(), self.counts, self.message))
         except Exception:       # context shutting down: diagnostics are best effort
             pass
         self._dirty = False

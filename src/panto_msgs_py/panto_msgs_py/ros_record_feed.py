@@ -1,6 +1,7 @@
 """The rclpy side of the record feed (panto_msgs_py.record_feed): a producer's feed and its per-step publishers."""
 import time
 
+from rclpy.duration import Duration
 from std_msgs.msg import UInt8MultiArray
 
 from panto_msgs_py import topics
@@ -26,9 +27,24 @@ class RecordFeed:
         self._pub = node.create_publisher(UInt8MultiArray, self.topic, qos_profile(FEED_QOS))
         self._timer = node.create_timer(FEED_PERIOD_S, self.flush, clock=steady_clock())
 
+    def subscriber_count(self):
+        """Matched subscribers of the feed (0 when disabled)."""
+        return self._pub.get_subscription_count() if self.enabled else 0
+
     def add(self, topic, payload):
         if self._batcher.add(topic, payload):
             self.flush()
+
+    def close(self, timeout_s=2.0):
+        """At a node's finish: the last batch out, and acknowledged by the recorder (reliable QoS) before the
+        process may exit: an unacknowledged sample dies with its writer. Best effort after a signal."""
+        if not self.enabled:
+            return
+        self.flush()
+        try:
+            self._pub.wait_for_all_acked(Duration(seconds=timeout_s))
+        except Exception:       # noqa: BLE001  context shut down by a signal: nothing more can be sent
+            pass
 
     def flush(self):
         if not self.enabled:

@@ -110,3 +110,17 @@ def test_joint_state_codec_with_effort_both_ways():
         assert got_effort.tobytes() == effort.tobytes()
     # the layout without effort is not this one (the controller then reads it typed)
     assert codec.decode(JointStateCodec(NAMES, velocity=True).encode(T_NS, position, speed)) is None
+
+
+@pytest.mark.parametrize('counts, message', [({'late_commands': 0, 'actuator_timeouts': 0}, ''),
+                                             ({'b': 3, 'a': 0}, ''), ({}, 'recording'), ({'x': 1}, 'custom ü')])
+def test_diagnostic_counts_bytes_decode_to_the_typed_message(counts, message):
+    from rclpy.serialization import deserialize_message
+    from diagnostic_msgs.msg import DiagnosticArray
+
+    from panto_msgs_py.ros_convert import diagnostic_counts_msg, stamp_from_ns
+    t_ns = 12_345_678_901
+    decoded = deserialize_message(cdr.encode_diagnostic_counts(t_ns, 'plant/loop_latency', counts, message),
+                                  DiagnosticArray)
+    assert decoded == diagnostic_counts_msg(stamp_from_ns(t_ns), 'plant/loop_latency', counts, message)
+    assert decoded.status[0].level == (b'\x00' if not any(counts.values()) else b'\x01')

@@ -12,10 +12,12 @@ Lock-step protocol (``mode: lockstep``, the reference mode; m = ``control_period
    by a second), then ``startup_settle_s`` more. A volatile writer sends nothing to a reader not
    yet discovered, so without the wait a recording may miss the first steps of a topic.
 2. Publish step k: the pantograph state first (it starts the loop), then ``/clock`` = t_k, contact
-   force, collector acceleration, contact point, support uplift and applied force (each of these
-   only while someone subscribes, except ``/clock``), all stamped t_k = k * dt_ns. The loop's
-   messages go out and come in as CDR bytes (panto_msgs_py.cdr), and the plant's own clock is set
-   from k (StampClock): no node of the loop but the controller's watchdog takes ``/clock``.
+   force, collector acceleration, contact point, support uplift and applied force, all stamped
+   t_k = k * dt_ns, each on its topic while someone subscribes to it and, with ``record_feed``,
+   into the plant's record feed for the recorder (panto_msgs_py.record_feed: the same bytes, one
+   batch per 256 messages or 50 ms). Everything goes out and comes in as CDR bytes
+   (panto_msgs_py.cdr), and the plant's own clock is set from k (StampClock): no node of the loop
+   but the controller's watchdog takes ``/clock``.
 3. If k is a control instant (k % m == 0) wait for the ``controller/actuator_force`` stamped
    exactly t_k; otherwise go on with the held command. Forces with other stamps are counted
    (``late_commands`` / ``unexpected_commands``) and dropped; a non-finite force is refused
@@ -28,8 +30,9 @@ Lock-step protocol (``mode: lockstep``, the reference mode; m = ``control_period
    step, and wait again. After the last step (the line end, ``distance_m`` or ``duration_s``) the
    node waits for the final answer, prints one JSON line of statistics on stdout and exits 0.
 
-``mode: paced``: the plant steps on the wall clock at ``real_time_factor`` and uses the latest force
-received; a control instant whose force has not arrived when the step is due is a late command.
+``mode: paced``: the plant steps on the wall clock at ``real_time_factor`` (to the control instant
+nearest to it, see lockstep.LockstepScheduler._paced) and uses the latest force received; a control
+instant whose force has not arrived when the step is due is a late command.
 A numerical blow-up (PlantDivergedError) ends the run with one error line and exit status 1.
 """
 import dataclasses
@@ -40,7 +43,7 @@ import time
 import numpy as np
 from rclpy.node import Node
 
-from panto_msgs_py import cdr, convert, ros_convert, topics
+from panto_msgs_py import cdr, convert, topics
 from panto_msgs_py.ros_clock import default_use_sim_time, StampClock, steady_clock
 from panto_msgs_py.ros_convert import deserialize
 from panto_msgs_py.ros_diagnostics import Diagnostics
@@ -229,8 +232,8 @@ class PlantNode(Node):
     def publish_loop_latency(self):
         """``/diagnostics`` status ``plant/loop_latency``: samples, p50/p99/max [us], the histogram's counts."""
         try:
-            self._latency_status_pub.publish(ros_convert.diagnostic_counts_msg(
-                self.get_clock().now().to_msg(), f'{self.get_name()}/{topics.LOOP_LATENCY_STATUS}',
+            self._latency_status_pub.publish(cdr.encode_diagnostic_counts(
+                self.get_clock().now().nanoseconds, f'{self.get_name()}/{topics.LOOP_LATENCY_STATUS}',
                 self.latency.diagnostic_counts(), 'loop latency, wall clock'))
         except Exception:       # context shutting down: diagnostics are best effort
             pass
@@ -382,7 +385,7 @@ class PlantNode(Node):
         self.diag.publish()
         for batch in self.latency.final_batches():
             self._publish_latency_batch(*batch)
-        self.feed.flush()
+        self.feed.close()
         self.publish_loop_latency()
         print(json.dumps(self.summary()), flush=True)
         say(self, f'finished at step {self.outputs.step}/{self.last_step}; {self.diag.summary()}')

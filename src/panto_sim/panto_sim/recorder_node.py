@@ -10,7 +10,9 @@
   ``<producer>/record_feed`` (panto_msgs_py.record_feed) instead of one subscription per topic, and
   each message is written exactly as above: same channels, same bytes, same times. Other topics
   (the gain, ``/diagnostics``) are subscribed to as before. A malformed batch is counted
-  (``malformed_batches`` in the log and the summary) and skipped.
+  (``malformed_batches`` in the log and the summary) and skipped. A producer killed by SIGKILL
+  loses the batch it had not sent yet (at most its last 50 ms) from the file. Recording another
+  publisher of those topics (``panto-replay``, a test) needs ``record_feed: false``: it has no feed.
 * Metadata: ``panto_run`` (panto_msgs_py.run_metadata.build_run_metadata) from the scenario
   parameters, which the recorder declares under the same names as every other node (``line,
   speed, spans, pantograph, seed, control, dt, ...``: config/sil.yaml's ``/**`` block sets them

@@ -82,7 +82,7 @@ class SensorNode(Node):
 
     def finish(self):
         self.diag.publish()
-        self.feed.flush()
+        self.feed.close()
         say(self, f'{self.measured} measurements; {self.diag.summary()}')
 
 
