@@ -199,6 +199,9 @@ def deployment_table(args):
                                  stale_episodes(stderr), sigma,
                                  None if reference is None else 100.0 * (sigma - reference) / reference, load))
                     print(f'# {rows[-1]}', flush=True)
+    hints = ' '.join(f'{k}={os.environ[k]}' for k in ('PANTO_CPU', 'PANTO_NICE', 'PANTO_RT_PRIORITY') if os.environ.get(k))
+    print(f'scheduling: {hints or "ordinary (no PANTO_CPU / PANTO_NICE / PANTO_RT_PRIORITY)"}; recorder '
+          f'{"off" if args.no_recorder else "on"}; {args.spans} spans')
     print(f'| deploy | mode | control | RTF | late % | p50 ms | p99 ms | max ms | latency samples | stale episodes | '
           f'sigma(F) N | vs lock-step % | load |')
     print('|---|---|---|---|---|---|---|---|---|---|---|---|---|')

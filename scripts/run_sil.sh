@@ -93,7 +93,7 @@ bin="$repo/.venv/bin"
 # Two graphs on one domain mix their messages (one records the other's plant, the other hangs at step 1):
 # probe the loop topics first (panto_msgs_py.ros_graph_probe: exit 0 free, 1 taken, one line naming them).
 loop_topics=plant/pantograph_state,sensors/displacement,estimator/state,controller/actuator_force
-probe_wait_s=1.5   # discovery of a running graph takes ~0.3 s on an idle machine; margin for a loaded one
+probe_wait_s=2.5   # discovery of a running graph takes ~0.3 s on an idle machine, > 1.5 s at load 4-5 on 2 cores
 probe() { ROS_DOMAIN_ID=$1 "$bin/python" -m panto_msgs_py.ros_graph_probe --topics "$loop_topics" --wait "$probe_wait_s"; }
 if [ -n "$domain" ]; then
   taken=$(probe "$domain"); rc=$?

@@ -23,8 +23,10 @@ def _recorder(context, output, **extra):
     from rclpy.parameter import Parameter
 
     from panto_sim.recorder_node import RecorderNode
+    # record_feed off: these tests publish every loop topic themselves (ros_helpers.StepPublisher), as a
+    # graph without feeds would (the feed: test_record_feed.py)
     overrides = [Parameter('output', value=str(output)), Parameter('line', value='beijing_tianjin'),
-                 Parameter('spans', value=4), Parameter('seed', value=11)]
+                 Parameter('spans', value=4), Parameter('seed', value=11), Parameter('record_feed', value=False)]
     overrides += [Parameter(name, value=value) for name, value in extra.items()]
     return RecorderNode(install_signal_handlers=False, context=context, parameter_overrides=overrides)
 
@@ -89,7 +91,7 @@ def _start_recorder(tmp_path, name, *extra):
     output, ready = tmp_path / f'{name}.mcap', tmp_path / f'{name}.ready'
     command = [str(pathlib.Path(sys.executable).parent / 'panto-recorder'), '--ros-args',
                '-p', f'output:={output}', '-p', f'ready_file:={ready}', '-p', 'spans:=4',
-               '-p', 'flush_period_s:=0.2', *extra]
+               '-p', 'flush_period_s:=0.2', '-p', 'record_feed:=false', *extra]
     process = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
     deadline = time.monotonic() + 20.0
     while not ready.exists() and process.poll() is None and time.monotonic() < deadline:
