@@ -30,6 +30,25 @@ def test_solve_equals_a_dense_solve():
     np.testing.assert_allclose(work, expected, rtol=1e-12, atol=1e-14)
 
 
+def test_unit_diagonal_solve_equals_the_lapack_banded_solve():
+    # solve_in_place runs V^-1 D^-2 V^-T (BLAS dtbsv twice): the same as LAPACK dpbtrs on U to round-off.
+    matrix, _ = _spd_banded(500, 5, seed=5)
+    factor = BandedCholesky(matrix)
+    rhs = np.random.default_rng(6).standard_normal(500)
+    lapack, info = factor._pbtrs(factor.factor, rhs, lower=0)
+    assert info == 0
+    np.testing.assert_allclose(factor.solve(rhs), lapack, rtol=0, atol=1e-14 * np.abs(lapack).max())
+    assert np.all(factor.unit_factor[-1] == 1.0)        # the diagonal band row: dtbsv never reads it (diag=U)
+
+
+def test_in_place_solve_refuses_what_it_cannot_overwrite():
+    # f2py would solve a strided or int copy and return it, leaving the caller's vector unsolved.
+    factor = BandedCholesky(_spd_banded(40, 2)[0])
+    for bad in (np.ones(80)[::2], np.ones(40, dtype=int), np.ones(41)):
+        with pytest.raises(ValueError, match='contiguous float64 vector of 40'):
+            factor.solve_in_place(bad)
+
+
 def test_local_solve_equals_the_full_solve_on_its_window():
     # Diagonal dominance makes the response to a point load decay geometrically; the measured
     # window keeps everything above 1e-17 of the peak, so the windowed solve matches to round-off.
