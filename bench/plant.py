@@ -3,8 +3,10 @@
 Beijing-Tianjin, 0.5 m elements, dt = 1 ms, at 280/320/360 km/h (issue 11 target: at most 0.1 ms
 per step on 12 spans on a 2-core machine), on 12 and 100 spans, with the full mesh and with the
 travelling window (PlantScenario mesh='window', the default 10 spans): the window's step costs the
-same on any line length. Also times the two parts that bound a full-mesh step: the banded
-Cholesky solve of the catenary (LAPACK dpbtrs) and the sparse right-hand-side product.
+same on any line length. Also times the two parts of a step that grow with the mesh: the
+banded Cholesky solve of the catenary (two unit-triangular BLAS dtbsv sweeps and a scaling) and the
+right-hand side (the predictor, one small dgemm on the state, and the sparse product [K C_b] of
+newmark.CatenaryNewmark.correction_load).
 
     .venv/bin/python bench/plant.py [--spans 12 100] [--meshes full window] [--steps 3000] [--repeat 1] [--json]
 
@@ -58,9 +60,11 @@ def main():
                     runs.append((time.perf_counter() - start) / steps)
                 per_step = min(runs)
                 section = plant.section(state.first_span)
-                rhs = np.random.default_rng(0).standard_normal(section.catenary.dof_count)
-                solve = time_per_call(lambda: section.catenary_newmark.factor.solve(rhs))
-                product = time_per_call(lambda: section.catenary_newmark.rhs_operator @ state.y)
+                newmark = section.catenary_newmark
+                work = np.empty(newmark.size)
+                y = np.ascontiguousarray(state.y)
+                solve = time_per_call(lambda: newmark.factor.solve_in_place(work))
+                product = time_per_call(lambda: newmark.correction_load(y, work))
                 rows.append({'spans': spans, 'mesh': mesh, 'window_spans': plant.mesh_spans, 'speed_kmh': speed,
                              'dofs': section.catenary.dof_count + plant.n_masses, 'steps': steps,
                              'build_s': build, 'ms_per_step': 1e3 * per_step, 'real_time_factor': plant.dt / per_step,

@@ -45,19 +45,33 @@ class CatenaryNewmark:
         if boundary_damping is not None:
             effective = effective + boundary_damping * c.a1
         self.factor = BandedCholesky(effective)
-        # The Newmark right-hand side M (a0 u + a2 v + a3 a) + C (a1 u + a4 v + a5 a) as one sparse
-        # operator on the stacked state [u, v, a]: one matrix-vector product per step. CSR is the
-        # fastest layout measured for it (CSC, BSR 2x2/4x4 and DIA were slower). The same product
-        # as M s + K t on two combined vectors ([M K] has 2/3 of the entries) was as fast, but it
-        # is a different operator in the last bit: runs then drift from the previous results 10x
-        # further than any round-off change does (1e-10 instead of 1e-11 relative over 7000 steps
-        # at dt = 0.5 ms), so this exact operator is kept.
-        C = M * rayleigh_alpha + K * rayleigh_beta
+        # The Newmark right-hand side r = M (a0 u + a2 v + a3 a) + C (a1 u + a4 v + a5 a), with
+        # C = alpha M + beta K + C_b, is written with K_eff = kappa K + mu M + a1 C_b
+        # (kappa = 1 + a1 beta, mu = a0 + a1 alpha) so that only K, not M, is multiplied:
+        #     u_free = K_eff^-1 r = P + K_eff^-1 (K Z + C_b Z_b),
+        #     P = u + (a2 + alpha a4)/mu v + (a3 + alpha a5)/mu a     (the predictor: ~ u + dt v + dt^2/4 a),
+        #     Z = beta t - kappa P,  Z_b = t - a1 P,  t = a1 u + a4 v + a5 a,
+        # since K_eff P + K Z + C_b Z_b = mu M P + beta K t + C_b t = r. P, Z (and Z_b) are one small
+        # dgemm on the stacked state; the product is K alone (1/3 of the entries of the operator
+        # [M a0 + C a1, M a2 + C a4, M a3 + C a5] on [u, v, a]: 15 us instead of 35 us for 4608 DOFs),
+        # and the solve returns the small correction to the predictor, so its round-off is relative
+        # to that correction. Exact coefficients: P's u-coefficient (a0 + alpha a1)/mu is 1, Z's
+        # beta a1 - kappa is -1 and Z_b's a1 - a1 is 0. Against the single operator: contact force
+        # equal to 1e-12 of its peak over a 12-span run (bench/plant.py's docstring).
+        kappa, mu = 1.0 + c.a1 * rayleigh_beta, c.a0 + c.a1 * rayleigh_alpha
+        predictor_v, predictor_a = (c.a2 + rayleigh_alpha * c.a4) / mu, (c.a3 + rayleigh_alpha * c.a5) / mu
+        columns = [[1.0, predictor_v, predictor_a],                                            # P
+                   [-1.0, rayleigh_beta * c.a4 - kappa * predictor_v, rayleigh_beta * c.a5 - kappa * predictor_a]]  # Z
+        operator = [K]
         if boundary_damping is not None:
-            C = C + boundary_damping
-        self.rhs_operator = scipy.sparse.hstack([M * c.a0 + C * c.a1, M * c.a2 + C * c.a4,
-                                                 M * c.a3 + C * c.a5]).tocsr()
+            columns.append([0.0, c.a4 - c.a1 * predictor_v, c.a5 - c.a1 * predictor_a])     # Z_b
+            dashpots = boundary_damping.tocsr(copy=True)
+            dashpots.eliminate_zeros()
+            operator.append(dashpots)
+        self.predictor_coefficients = np.asfortranarray(np.array(columns).T)     # (3, 2 or 3): [u v a] -> [P Z Z_b]
+        self.rhs_operator = scipy.sparse.hstack(operator).tocsr()                 # [K C_b] on [Z; Z_b]
         self.rhs_operator.sort_indices()
+        self._combined = np.empty((n, len(columns)), order='F')                   # [P Z Z_b], reused every step
         # Newmark update (Bathe 9.2.4) as [v, a]_{n+1} = [v a]_n @ B + (u_{n+1} - u_n) b^T, two BLAS
         # calls (dgemm, dger) instead of ~10 numpy passes and temporaries on n-vectors:
         #     a_{n+1} = a0 (u_{n+1} - u_n) - a2 v_n - a3 a_n,
@@ -66,9 +80,18 @@ class CatenaryNewmark:
         self._rates_new = np.array([c.a1, c.a0])
 
     def free_response(self, y, out):
-        """u_free = K_eff^{-1} (R y) for the contiguous stacked state ``y``, written into the n-vector ``out``."""
-        csr_matvec_into(self.rhs_operator, y, out)
-        return self.factor.solve_in_place(out)
+        """u_free = K_eff^{-1} r(y) for the contiguous stacked state ``y``, written into the n-vector ``out`` (see __init__)."""
+        predictor = self.correction_load(y, out)
+        self.factor.solve_in_place(out)
+        return np.add(out, predictor, out=out)
+
+    def correction_load(self, y, out):
+        """K Z + C_b Z_b of the state ``y`` into ``out``; returns the predictor P (a view of a reused buffer)."""
+        n = self.size
+        combined = _dgemm(1.0, y.reshape(3, n).T, self.predictor_coefficients, beta=0.0, c=self._combined,
+                          overwrite_c=1)
+        csr_matvec_into(self.rhs_operator, combined.reshape(-1, order='F')[n:], out)
+        return combined[:, 0]
 
     def update_rates(self, y, y_new):
         """[v, a]_{n+1} of ``y_new`` from its u_{n+1} and the old state ``y``, in place (Bathe 9.2.4, see __init__).
