@@ -5,11 +5,15 @@ solve uses the factor scaled to unit diagonal, K_eff = V^T D^2 V (V = D^-1 U, D 
 unit-triangular banded sweeps (BLAS dtbsv, diag='U') and one vector scaling by D^-2, O(n) per
 right-hand side. A triangular sweep is latency-bound (each row waits for the one before), and
 dpbtrs's sweeps divide by the pivot in every row: without the divisions the solve takes 48 us
-instead of 72 us (n = 4608, half-bandwidth 5), the same to round-off (a few ulps). A point load's response decays geometrically along the
-line (K_eff is dominated by its local mass term), so loads on a few DOFs are solved on a window of
+instead of 72 us (n = 4608, half-bandwidth 5), the same to round-off (a few ulps). The rest of
+those 48 us is OpenBLAS's per-row call of its dot/axpy kernel; a compiled loop that keeps the last
+rows in registers does a sweep in 9-11 us (measured with numba), but numba costs 0.2 s to import.
+
+A point load's response decays geometrically along the line (K_eff is dominated by its local mass
+term), so loads on a few DOFs are solved (LAPACK dpbtrs, several right-hand sides) on a window of
 the factor around them (``BandedCholesky.window``, measured at construction), exact to round-off.
 
-``csr_matvec_into`` is the one place that uses a scipy-private kernel (with a public fallback).
+``CsrProduct`` is the one place that uses a scipy-private kernel (with a public fallback).
 """
 import numpy as np
 import scipy.linalg
@@ -101,24 +105,46 @@ def _check(info):
         raise np.linalg.LinAlgError(f'banded solve failed (LAPACK dpbtrs info {info})')
 
 
-def csr_matvec_public(matrix, x, out):
-    """out <- matrix @ x for a CSR matrix through the public product (allocates the result, then copies)."""
-    out[:] = matrix @ x
+class CsrProduct:
+    """out (+)= A x for a fixed CSR matrix A, shapes checked at construction and cheaply per call (inside a step).
 
+    Uses scipy's own CSR kernel (what A @ x calls) writing into ``out``: no allocation or copy of
+    the result, and no per-call validation of A. Private API: test_banded.py pins that it gives the
+    public product's result bit for bit; without it the public product is used.
+    """
 
-csr_matvec_into = csr_matvec_public
-try:
-    # scipy's own CSR kernel (what matrix @ x calls), writing into ``out``: saves the allocation and
-    # the copy of the result, ~10 us per step in a run (not in a tight loop, where both stay in cache).
-    # Private API: test_banded.py pins that it gives the public product's result bit for bit.
-    from scipy.sparse._sparsetools import csr_matvec as _csr_matvec
+    def __init__(self, matrix):
+        matrix = matrix.tocsr(copy=True)
+        matrix.sum_duplicates()
+        matrix.sort_indices()
+        self.matrix = matrix
+        self.data = np.ascontiguousarray(matrix.data, dtype=np.float64)
+        self.rows, self.cols = matrix.shape
+        self.nnz = matrix.nnz
 
-    def csr_matvec_into(matrix, x, out):
-        """out <- matrix @ x for a CSR matrix, without allocating the result (matters inside a step)."""
-        if (matrix.shape != (len(out), len(x)) or x.dtype != out.dtype or matrix.dtype != out.dtype
+    def add_into(self, x, out):
+        """out <- out + A x, for contiguous float64 vectors of the matrix's sizes."""
+        if (x.shape != (self.cols,) or out.shape != (self.rows,) or x.dtype != np.float64 or out.dtype != np.float64
                 or not (x.flags.c_contiguous and out.flags.c_contiguous)):
             raise ValueError('CSR product: shape, dtype or layout mismatch')
-        out.fill(0.0)                       # csr_matvec accumulates
-        _csr_matvec(matrix.shape[0], matrix.shape[1], matrix.indptr, matrix.indices, matrix.data, x, out)
+        self._kernel(x, out)
+
+    def into(self, x, out):
+        """out <- A x (overwritten)."""
+        out.fill(0.0)
+        self.add_into(x, out)
+
+    def _kernel(self, x, out):
+        matrix = self.matrix
+        _csr_matvec(self.rows, self.cols, matrix.indptr, matrix.indices, self.data, x, out)
+
+
+try:
+    # The kernel accumulates into out; it reads x only at the column indices, checked against the size above.
+    from scipy.sparse._sparsetools import csr_matvec as _csr_matvec
 except ImportError:                         # pragma: no cover - a scipy without the private module
-    pass
+    def _public_kernel(self, x, out):
+        out += self.matrix @ x
+
+    CsrProduct._kernel = _public_kernel
+    _csr_matvec = None

@@ -7,10 +7,14 @@ active-set iteration that ends when the sets repeat, i.e. to round-off (the prob
 """
 import bisect
 import collections
+import operator
 import typing
 
 import numpy as np
-import scipy.linalg
+import scipy.sparse
+from scipy.linalg.blas import dgemv as _dgemv
+
+from panto_sim.banded import CsrProduct
 
 MAX_ACTIVE_SET_ITERATIONS = 50
 ELEMENT_BATCH = 8               # contact elements whose influence columns one windowed solve computes
@@ -18,7 +22,7 @@ DROPPER_CACHE_SIZE = 256
 SLACK_CACHE_SIZE = 64
 
 _fmin = np.fmin.reduce
-_gesv = scipy.linalg.get_lapack_funcs('gesv', (np.zeros(1),))
+DROPPER_ELEMENT_CACHE_SIZE = 1024
 
 
 class ActiveSetNotSettled(RuntimeError):
@@ -26,17 +30,20 @@ class ActiveSetNotSettled(RuntimeError):
 
 
 class ContactElement(typing.NamedTuple):
+    index: int                 # the element's index in the mesh
     safe_dofs: np.ndarray      # reduced CW DOFs of the element (a pinned one replaced by a free neighbour, masked)
     local_dofs: np.ndarray     # the same, relative to the window start
     mask: np.ndarray           # 0 on pinned DOFs
     lo: int
     hi: int
     columns: np.ndarray        # (window, 4): K_eff^{-1} of a unit load on each DOF
+    local_columns: np.ndarray  # (4, 4): its rows at the element's own DOFs (N local_columns N^T = wire compliance)
     static_local: np.ndarray   # static CW [w_i, theta_i, w_j, theta_j]
     safe_list: list            # safe_dofs, mask and static_local as Python lists, for the scalar work of a step
     mask_list: list
     static_list: list
-    tension_per_unit: np.ndarray   # (droppers, 4): dropper tension per unit load on each DOF (0 off the window)
+    tension_per_unit: np.ndarray   # (droppers, 4), Fortran order: dropper tension per unit load on each DOF
+                                   # (0 off the window)
 
 
 class Dropper(typing.NamedTuple):
@@ -72,7 +79,20 @@ class ContactSolver:
         self._element_cache = collections.OrderedDict()
         self._dropper_cache = collections.OrderedDict()
         self._slack_cache = collections.OrderedDict()
+        self._dropper_element_cache = {}
         self._current_element = None           # (element, x_start, x_end, length, contact data) of the last step
+        # T0 + k_d (u_MW - u_CW) of every dropper as one sparse product on u (a row per dropper).
+        self.dropper_tension0 = catenary.static.dropper_tension_N
+        droppers = len(cw)
+        self._dropper_stretch = CsrProduct(scipy.sparse.csr_matrix(
+            (np.concatenate([np.full(droppers, self.kd), np.full(droppers, -self.kd)]),
+             (np.tile(np.arange(droppers), 2), np.concatenate([mw, cw]))), shape=(droppers, catenary.dof_count)))
+
+    def free_tensions(self, u):
+        """Dropper tensions T0 + k_d (u_MW - u_CW) of the displacement ``u`` (a new array)."""
+        tension = self.dropper_tension0.copy()
+        self._dropper_stretch.add_into(u, tension)
+        return tension
 
     # -- contact elements ------------------------------------------------------------------
     def element(self, element):
@@ -130,10 +150,11 @@ class ContactSolver:
             static_local = static_shape[element:element + 2].ravel()          # [w_i, theta_i, w_j, theta_j]
             near = self._droppers_inside(lo, hi)
             # Dropper tension per unit load on each element DOF: dT/dF = tension_per_unit @ N (zero off the window).
-            tension_per_unit = np.zeros((len(cw), 4))
+            tension_per_unit = np.zeros((len(cw), 4), order='F')
             tension_per_unit[near] = self.kd * (columns[mw[near] - lo] - columns[cw[near] - lo])
             self._element_cache[element] = ContactElement(
-                safe_dofs=safe, local_dofs=safe - lo, mask=np.array(mask_list), lo=lo, hi=hi, columns=columns,
+                index=element, safe_dofs=safe, local_dofs=safe - lo, mask=np.array(mask_list), lo=lo, hi=hi,
+                columns=columns, local_columns=np.ascontiguousarray(columns[safe - lo]),
                 static_local=static_local, safe_list=safe_list, mask_list=mask_list,
                 static_list=static_local.tolist(), tension_per_unit=tension_per_unit)
         while len(self._element_cache) > 2 * ELEMENT_BATCH:
@@ -168,48 +189,73 @@ class ContactSolver:
         return cached
 
     def _slack_system(self, slack):
-        """For a slack set (sorted tuple): dropper records, I - k_d D_SS (rows, as lists), stacked tension effects."""
+        """For a slack set (sorted tuple): Q = (I - k_d D_SS)^-1 (rows and columns, as lists), the tension effects.
+
+        Row r of I - k_d D_SS holds, for slack dropper slack[r], the tension per unit correction of
+        each slack dropper; the effects (Fortran (droppers, |S|)) give every dropper's tension per
+        unit correction. Q is inverted once per slack set: the active-set system is then solved by
+        block elimination on floats (see solve).
+        """
         cached = self._slack_cache.get(slack)
         if cached is None:
             records = [self.dropper(j) for j in slack]
-            coupling = [[(1.0 if r == c else 0.0) - record.effect_list[i] for c, record in enumerate(records)]
-                        for r, i in enumerate(slack)]
-            cached = (records, coupling, np.array([record.effect for record in records]))
+            coupling = np.array([[(1.0 if r == c else 0.0) - record.effect_list[i] for c, record in enumerate(records)]
+                                 for r, i in enumerate(slack)])
+            inverse = np.linalg.inv(coupling)
+            cached = (inverse.tolist(), inverse.T.tolist(),
+                      np.asfortranarray(np.array([record.effect for record in records]).T))
             self._slack_cache[slack] = cached
             if len(self._slack_cache) > SLACK_CACHE_SIZE:
                 self._slack_cache.popitem(last=False)
         return cached
 
+    def _dropper_at_element(self, dropper_index, contact):
+        """For a dropper and a contact element: its slack correction pattern at the element's 4 DOFs (0 outside
+        its window) and its tension per unit load on them, as float lists (cached)."""
+        key = (dropper_index, contact.index)
+        cached = self._dropper_element_cache.get(key)
+        if cached is None:
+            record = self.dropper(dropper_index)
+            values, lo, width = record.values_list, record.lo, record.hi - record.lo
+            cached = ([values[dof - lo] if 0 <= dof - lo < width else 0.0 for dof in contact.safe_list],
+                      contact.tension_per_unit[dropper_index].tolist())
+            if len(self._dropper_element_cache) >= DROPPER_ELEMENT_CACHE_SIZE:
+                self._dropper_element_cache.clear()
+            self._dropper_element_cache[key] = cached
+        return cached
+
     # -- the active-set solver -----------------------------------------------------------------
-    def solve(self, penetration_free, contact_compliance, shape, contact, tension_free, tension_per_force,
-              warm_slack):
+    def solve(self, penetration_free, contact_compliance, shape, contact, tension_free, warm_slack):
         """Contact force and slack dropper corrections for one step: the active sets iterated until they repeat.
 
         ``penetration_free``, ``tension_free``: penetration and dropper tensions without contact or
         slack forces; ``contact_compliance``: penetration per unit contact force (pantograph head
-        plus wire); ``shape``: the element's masked Hermite shape (4 floats); ``tension_per_force``:
-        dropper tensions per unit contact force; ``warm_slack``: last step's slack set.
-        Without slack droppers F is explicit and no small system is needed.
+        plus wire); ``shape``: the element's masked Hermite shape (a float64 4-vector);
+        ``warm_slack``: last step's slack set. Without slack droppers F is explicit.
         """
         nd = len(tension_free)
         contact_active = penetration_free > 0.0
-        slack = (tension_free < 0.0).nonzero()[0].tolist()
+        # fmin ignores NaN as (tension < 0).any() does; in the common case no dropper goes slack.
+        negative = nd and _fmin(tension_free) < 0.0
+        slack = (tension_free < 0.0).nonzero()[0].tolist() if negative else []
         if warm_slack:
             slack = sorted(warm_slack.union(slack))
         kc = self.kc
+        shape_list = shape.tolist()
         for iteration in range(1, MAX_ACTIVE_SET_ITERATIONS + 1):
             if slack:
                 contact_force, corrections, wire_shift, tension = self._solve_active_set(
-                    contact_active, slack, penetration_free, contact_compliance, shape, contact,
-                    tension_free, tension_per_force)
+                    contact_active, slack, penetration_free, contact_compliance, shape, shape_list, contact,
+                    tension_free)
             else:
                 contact_force = kc * penetration_free / (1.0 + kc * contact_compliance) if contact_active else 0.0
                 corrections = ()
                 wire_shift = 0.0
-                tension = tension_free + tension_per_force * contact_force
+                # T = T_free + dT/dload (F N), one BLAS call (a copy of T_free when F = 0).
+                tension = _dgemv(contact_force, contact.tension_per_unit, shape, beta=1.0, y=tension_free) \
+                    if nd else tension_free
             penetration = penetration_free - contact_compliance * contact_force - wire_shift
             new_contact = contact_force > 0.0 if contact_active else penetration > 0.0
-            # fmin ignores NaN as (tension < 0).any() does; in the common case no dropper goes slack.
             add = (tension < 0.0).nonzero()[0].tolist() if nd and _fmin(tension) < 0.0 else []
             if slack:
                 slack_set = set(slack)
@@ -223,46 +269,38 @@ class ContactSolver:
         raise ActiveSetNotSettled(f'contact/dropper active set did not settle in {MAX_ACTIVE_SET_ITERATIONS} '
                                   'iterations')
 
-    def _solve_active_set(self, contact_active, slack, penetration_free, contact_compliance, shape, contact,
-                          tension_free, tension_per_force):
-        """Contact force and slack corrections for given active sets (a small dense linear system).
+    def _solve_active_set(self, contact_active, slack, penetration_free, contact_compliance, shape, shape_list,
+                          contact, tension_free):
+        """Contact force and slack corrections for given active sets (a small linear system, on floats).
 
         Unknowns: F (if in contact) and c_j, the tension each slack dropper j would carry in the
         linear model, applied as the correction c_j (e_MW - e_CW) that cancels it:
-            (1 + k_c g_cc) F + k_c (N G_S) c = k_c p_free
-            -dT/dF_S F + (I - k_d D_SS) c = T_free_S
-        Returns F, c, the shift of the wire at the contact point, and every dropper tension.
+            (1 + k_c g_cc) F + k_c w^T c = k_c p_free           (w = N G_S: wire at the contact per unit c_j)
+            -dT_S/dF F + (I - k_d D_SS) c = T_free_S
+        By block elimination with Q = (I - k_d D_SS)^-1 (cached per slack set): c = Q (T_free_S + dT_S/dF F),
+            F = k_c (p_free - r^T T_free_S) / (1 + k_c g_cc + k_c r^T dT_S/dF),  r = Q^T w.
+        (I - k_d D_SS has eigenvalues in (0, 1]: removing droppers only softens the catenary, so no
+        pivoting is needed.) Returns F, c, the shift of the wire at the contact point, and every dropper tension.
         """
-        records, coupling, effects = self._slack_system(tuple(slack))
-        safe = contact.safe_list
-        wire_effect = []                   # N G_S: wire displacement at the contact point per unit c_j
-        for record in records:
-            values, lo, width = record.values_list, record.lo, record.hi - record.lo
-            total = 0.0
-            for weight, dof in zip(shape, safe):
-                if 0 <= dof - lo < width:
-                    total += weight * values[dof - lo]
-            wire_effect.append(total)
-        free = tension_free[slack]
+        q_rows, q_columns, effects = self._slack_system(tuple(slack))
+        n0, n1, n2, n3 = shape_list
+        wire_effect, tension_per_force = [], []
+        for j in slack:
+            (w0, w1, w2, w3), (t0, t1, t2, t3) = self._dropper_at_element(j, contact)
+            wire_effect.append(n0 * w0 + n1 * w1 + n2 * w2 + n3 * w3)
+            tension_per_force.append(n0 * t0 + n1 * t1 + n2 * t2 + n3 * t3)
+        free = [tension_free.item(j) for j in slack]
         if contact_active:
             kc = self.kc
-            matrix = [[1.0 + kc * contact_compliance] + [kc * w for w in wire_effect]]
-            matrix += [[-t] + row for t, row in zip(tension_per_force[slack].tolist(), coupling)]
-            rhs = np.concatenate(((kc * penetration_free,), free))
+            r = [sum(map(operator.mul, column, wire_effect)) for column in q_columns]
+            contact_force = kc * (penetration_free - sum(map(operator.mul, r, free))) \
+                / (1.0 + kc * contact_compliance + kc * sum(map(operator.mul, r, tension_per_force)))
+            rhs = [t + dt * contact_force for t, dt in zip(free, tension_per_force)]
         else:
-            matrix, rhs = coupling, free
-        _, _, solution, info = _gesv(np.array(matrix), rhs, overwrite_a=1, overwrite_b=1)
-        if info != 0:
-            raise np.linalg.LinAlgError('Singular matrix')
-        values = solution.tolist()
-        # Every dropper tension: T_free + dT/dF F + k_d D_S c.
-        if contact_active:
-            contact_force, corrections = values[0], values[1:]
-            tension = tension_free + contact_force * tension_per_force + solution[1:] @ effects
-        else:
-            contact_force, corrections = 0.0, values
-            tension = tension_free + solution @ effects
-        wire_shift = 0.0
-        for w, c in zip(wire_effect, corrections):
-            wire_shift += w * c
+            contact_force, rhs = 0.0, free
+        corrections = [sum(map(operator.mul, row, rhs)) for row in q_rows]
+        # Every dropper tension: T_free + dT/dload (F N) + k_d D_S c (two BLAS calls).
+        tension = _dgemv(contact_force, contact.tension_per_unit, shape, beta=1.0, y=tension_free)
+        tension = _dgemv(1.0, effects, np.array(corrections), beta=1.0, y=tension, overwrite_y=1)
+        wire_shift = sum(map(operator.mul, wire_effect, corrections))
         return contact_force, corrections, wire_shift, tension

@@ -10,7 +10,7 @@ import numpy as np
 import scipy.sparse
 from scipy.linalg.blas import dgemm as _dgemm, dger as _dger
 
-from panto_sim.banded import BandedCholesky, csr_matvec_into
+from panto_sim.banded import BandedCholesky, CsrProduct
 
 
 class NewmarkCoefficients(typing.NamedTuple):
@@ -69,9 +69,10 @@ class CatenaryNewmark:
             dashpots.eliminate_zeros()
             operator.append(dashpots)
         self.predictor_coefficients = np.asfortranarray(np.array(columns).T)     # (3, 2 or 3): [u v a] -> [P Z Z_b]
-        self.rhs_operator = scipy.sparse.hstack(operator).tocsr()                 # [K C_b] on [Z; Z_b]
-        self.rhs_operator.sort_indices()
+        self.rhs_operator = CsrProduct(scipy.sparse.hstack(operator))             # [K C_b] on [Z; Z_b]
         self._combined = np.empty((n, len(columns)), order='F')                   # [P Z Z_b], reused every step
+        self._predictor = self._combined[:, 0]
+        self._corrector_input = self._combined.reshape(-1, order='F')[n:]         # [Z; Z_b], a view
         # Newmark update (Bathe 9.2.4) as [v, a]_{n+1} = [v a]_n @ B + (u_{n+1} - u_n) b^T, two BLAS
         # calls (dgemm, dger) instead of ~10 numpy passes and temporaries on n-vectors:
         #     a_{n+1} = a0 (u_{n+1} - u_n) - a2 v_n - a3 a_n,
@@ -80,7 +81,7 @@ class CatenaryNewmark:
         self._rates_new = np.array([c.a1, c.a0])
 
     def free_response(self, y, out):
-        """u_free = K_eff^{-1} r(y) for the contiguous stacked state ``y``, written into the n-vector ``out`` (see __init__)."""
+        """u_free = K_eff^{-1} r(y) for the contiguous stacked state ``y``, into the n-vector ``out`` (see __init__)."""
         predictor = self.correction_load(y, out)
         self.factor.solve_in_place(out)
         return np.add(out, predictor, out=out)
@@ -90,8 +91,10 @@ class CatenaryNewmark:
         n = self.size
         combined = _dgemm(1.0, y.reshape(3, n).T, self.predictor_coefficients, beta=0.0, c=self._combined,
                           overwrite_c=1)
-        csr_matvec_into(self.rhs_operator, combined.reshape(-1, order='F')[n:], out)
-        return combined[:, 0]
+        if combined is not self._combined:            # f2py writes a Fortran-ordered float64 c in place
+            self._combined[...] = combined
+        self.rhs_operator.into(self._corrector_input, out)
+        return self._predictor
 
     def update_rates(self, y, y_new):
         """[v, a]_{n+1} of ``y_new`` from its u_{n+1} and the old state ``y``, in place (Bathe 9.2.4, see __init__).

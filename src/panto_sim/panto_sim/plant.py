@@ -47,7 +47,7 @@ import operator
 import typing
 
 import numpy as np
-from scipy.linalg.blas import daxpy as _daxpy
+from scipy.linalg.blas import daxpy as _daxpy, dgemv as _dgemv
 
 from panto_msgs_py.errors import PantoInputError
 from panto_sim.catenary import DOFS_PER_NODE, Catenary, hermite_shape, hermite_shape_slope
@@ -330,27 +330,21 @@ class Plant:
         shape = np.array((n0, n1, n2, n3))
         s0, s1, s2, s3 = contact.static_list
         w0, w1, w2, w3 = u_new[contact.safe_dofs].tolist()
-        contact_column = contact.columns @ shape              # K_eff^{-1} N^T on the element's window
         wire_free = (n0 * s0 + n1 * s1 + n2 * s2 + n3 * s3) + self.unevenness(x) + (n0 * w0 + n1 * w1 + n2 * w2 + n3 * w3)
         penetration_free = self._initial_head_height + head_free - wire_free
-        wire_compliance = float(contact_column[contact.local_dofs] @ shape)
+        wire_compliance = float(contact.local_columns.dot(shape).dot(shape))      # N K_eff^{-1} N^T
         contact_compliance = pantograph_newmark.head_compliance + wire_compliance
 
-        dropper_tension0 = section.dropper_tension0
-        nd = len(dropper_tension0)
-        ends = u_new[section.dropper_dofs]                      # [u at MW ends, u at CW ends]
-        tension_free = dropper_tension0 + self.kd * (ends[:nd] - ends[nd:])
-        tension_per_force = contact.tension_per_unit @ shape
+        tension_free = contact_solver.free_tensions(u_new)
         try:
             contact_force, slack, corrections, wire_shift, iterations = contact_solver.solve(
-                penetration_free, contact_compliance, (n0, n1, n2, n3), contact, tension_free, tension_per_force,
-                state.slack)
+                penetration_free, contact_compliance, shape, contact, tension_free, state.slack)
         except ActiveSetNotSettled as error:
             raise PlantDivergedError(f'the plant diverged at step {step} (t = {step * self.dt:.4f} s): '
                                      f'{error}') from None
 
-        if contact_force != 0.0:
-            _daxpy(contact_column, u_new[contact.lo:contact.hi], a=contact_force)
+        if contact_force != 0.0:       # u += F K_eff^{-1} N^T on the element's window, one BLAS call
+            _dgemv(contact_force, contact.columns, shape, beta=1.0, y=u_new[contact.lo:contact.hi], overwrite_y=1)
         for j, correction in zip(slack, corrections):
             record = contact_solver.dropper(j)
             _daxpy(record.values, u_new[record.lo:record.hi], a=correction)

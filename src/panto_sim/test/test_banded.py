@@ -4,7 +4,7 @@ import pytest
 import scipy.sparse
 
 from panto_sim import banded
-from panto_sim.banded import BandedCholesky, csr_matvec_into, csr_matvec_public
+from panto_sim.banded import BandedCholesky, CsrProduct
 
 
 def _spd_banded(n, bandwidth, seed=0):
@@ -77,25 +77,26 @@ def test_window_is_clipped_at_the_ends():
 def test_private_csr_kernel_gives_the_public_product_bit_for_bit():
     # Pins the scipy-private scipy.sparse._sparsetools.csr_matvec: if scipy drops or changes it,
     # this fails (or the fallback, the public product, is in use and the test is skipped).
-    if csr_matvec_into is csr_matvec_public:
+    if banded._csr_matvec is None:
         pytest.skip('this scipy has no scipy.sparse._sparsetools.csr_matvec: the public fallback is in use')
     assert banded._csr_matvec.__module__.startswith('scipy.sparse')
     rng = np.random.default_rng(3)
     matrix = scipy.sparse.random(300, 900, density=0.02, random_state=4, format='csr')
     matrix.sort_indices()
     x = rng.standard_normal(900)
-    out = np.full(300, np.nan)                     # the kernel accumulates: stale contents must be cleared
-    csr_matvec_into(matrix, x, out)
-    public = np.empty(300)
-    csr_matvec_public(matrix, x, public)
-    assert out.tobytes() == (matrix @ x).tobytes() == public.tobytes()
+    product = CsrProduct(matrix)
+    out = np.full(300, np.nan)                     # the kernel accumulates: into() must clear stale contents
+    product.into(x, out)
+    assert out.tobytes() == (matrix @ x).tobytes()
+    start = rng.standard_normal(300)
+    accumulated = start.copy()
+    product.add_into(x, accumulated)
+    np.testing.assert_allclose(accumulated, start + matrix @ x, rtol=0, atol=1e-14)   # summed in another order
 
 
-def test_csr_product_refuses_a_mismatched_output():
-    if csr_matvec_into is csr_matvec_public:
-        pytest.skip('the public fallback is in use')
-    matrix = scipy.sparse.identity(4, format='csr')
-    with pytest.raises(ValueError, match='shape, dtype or layout'):
-        csr_matvec_into(matrix, np.ones(4), np.empty(5))
-    with pytest.raises(ValueError, match='shape, dtype or layout'):
-        csr_matvec_into(matrix, np.ones(8)[::2], np.empty(4))
+def test_csr_product_refuses_a_mismatched_vector():
+    product = CsrProduct(scipy.sparse.identity(4, format='csr'))
+    for x, out in ((np.ones(4), np.empty(5)), (np.ones(8)[::2], np.empty(4)), (np.ones(5), np.empty(4)),
+                   (np.ones(4, dtype=int), np.empty(4))):
+        with pytest.raises(ValueError, match='shape, dtype or layout'):
+            product.into(x, out)
