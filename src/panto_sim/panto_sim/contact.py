@@ -225,12 +225,12 @@ class ContactSolver:
         return cached
 
     # -- the active-set solver -----------------------------------------------------------------
-    def solve(self, penetration_free, contact_compliance, shape, contact, tension_free, warm_slack):
+    def solve(self, penetration_free, contact_compliance, shape, shape_list, contact, tension_free, warm_slack):
         """Contact force and slack dropper corrections for one step: the active sets iterated until they repeat.
 
         ``penetration_free``, ``tension_free``: penetration and dropper tensions without contact or
         slack forces; ``contact_compliance``: penetration per unit contact force (pantograph head
-        plus wire); ``shape``: the element's masked Hermite shape (a float64 4-vector);
+        plus wire); ``shape``: the element's masked Hermite shape (a float64 4-vector, and as 4 floats);
         ``warm_slack``: last step's slack set. Without slack droppers F is explicit.
         """
         nd = len(tension_free)
@@ -241,7 +241,6 @@ class ContactSolver:
         if warm_slack:
             slack = sorted(warm_slack.union(slack))
         kc = self.kc
-        shape_list = shape.tolist()
         for iteration in range(1, MAX_ACTIVE_SET_ITERATIONS + 1):
             if slack:
                 contact_force, corrections, wire_shift, tension = self._solve_active_set(

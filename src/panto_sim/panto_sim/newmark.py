@@ -79,6 +79,7 @@ class CatenaryNewmark:
         #     v_{n+1} = v_n + dt ((1 - gamma) a_n + gamma a_{n+1}) = a1 (u_{n+1} - u_n) - a4 v_n - a5 a_n.
         self._rates_old = np.asfortranarray([[-c.a4, -c.a2], [-c.a5, -c.a3]])
         self._rates_new = np.array([c.a1, c.a0])
+        self._displacement_step = np.empty(n)
 
     def free_response(self, y, out):
         """u_free = K_eff^{-1} r(y) for the contiguous stacked state ``y``, into the n-vector ``out`` (see __init__)."""
@@ -105,7 +106,8 @@ class CatenaryNewmark:
         velocity_acceleration = y_new[n:].reshape(2, n).T           # (n, 2) Fortran view: columns v, a
         result = _dgemm(1.0, y[n:].reshape(2, n).T, self._rates_old, beta=0.0, c=velocity_acceleration,
                         overwrite_c=1)
-        result = _dger(1.0, y_new[:n] - y[:n], self._rates_new, a=result, overwrite_a=1)
+        step = np.subtract(y_new[:n], y[:n], out=self._displacement_step)     # a reused buffer, no allocation
+        result = _dger(1.0, step, self._rates_new, a=result, overwrite_a=1)
         if result is not velocity_acceleration:                     # f2py works in place on the view
             velocity_acceleration[...] = result
 

@@ -338,7 +338,7 @@ class Plant:
         tension_free = contact_solver.free_tensions(u_new)
         try:
             contact_force, slack, corrections, wire_shift, iterations = contact_solver.solve(
-                penetration_free, contact_compliance, shape, contact, tension_free, state.slack)
+                penetration_free, contact_compliance, shape, (n0, n1, n2, n3), contact, tension_free, state.slack)
         except ActiveSetNotSettled as error:
             raise PlantDivergedError(f'the plant diverged at step {step} (t = {step * self.dt:.4f} s): '
                                      f'{error}') from None
@@ -351,7 +351,7 @@ class Plant:
         catenary_newmark.update_rates(y, y_new)
 
         pantograph_in.append(contact_force)
-        pantograph_new = pantograph_newmark.update @ np.array(pantograph_in)
+        pantograph_new = pantograph_newmark.update.dot(pantograph_in)      # .dot: @ costs 1 us more on small arrays
         m = self.n_masses
         q_new, qd_new, qdd_new = pantograph_new[:m], pantograph_new[m:2 * m], pantograph_new[2 * m:]
         q_values = q_new.tolist()
