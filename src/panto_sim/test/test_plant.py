@@ -2,6 +2,7 @@
 import numpy as np
 import pytest
 import scipy.optimize
+import scipy.sparse.linalg
 
 from panto_msgs_py.errors import PantoInputError
 from panto_sim import contact
@@ -249,3 +250,72 @@ def test_an_active_set_that_does_not_settle_is_a_divergence_naming_the_step(beij
                                                  rf'\(t = {first_change * 1e-3:.4f} s\): contact/dropper active set '
                                                  rf'did not settle in 1 iterations$'):
         plant.step(state, 0.0)
+
+
+def _effective_stiffness(plant, section):
+    """K + a0 M + a1 C with C = alpha M + beta K (+ the window's end dashpots), from the catenary's own matrices."""
+    c = plant.newmark
+    alpha, beta = plant.line.rayleigh_coefficients()
+    catenary = section.catenary
+    damping = alpha * catenary.M + beta * catenary.K
+    if catenary.boundary_damping is not None:
+        damping = damping + catenary.boundary_damping
+    return (catenary.K + c.a0 * catenary.M + c.a1 * damping).tocsc(), damping
+
+
+@pytest.mark.parametrize('mesh', ['full', 'window'])
+def test_free_response_is_the_newmark_step_solved_directly(beijing_tianjin, dsa380, mesh):
+    # CatenaryNewmark computes u_free as a predictor plus K_eff^-1 (K Z + C_b Z_b) and solves with the
+    # unit-diagonal banded factor; here the textbook right-hand side M (a0 u + a2 v + a3 a) +
+    # C (a1 u + a4 v + a5 a) (Bathe 9.2.4) is solved with SuperLU. The window has end dashpots (C_b).
+    # A random state (displacement, velocity, acceleration of the sizes a run has) excites every term.
+    plant = Plant(beijing_tianjin, dsa380, PlantScenario(speed_kmh=320.0, spans=12, mesh=mesh, window_spans=6))
+    section = plant.section(3 if mesh == 'window' else 0)
+    assert (section.catenary.boundary_damping is not None) == (mesh == 'window')
+    c = plant.newmark
+    effective, damping = _effective_stiffness(plant, section)
+    rng = np.random.default_rng(7)
+    n = section.catenary.dof_count
+    u, v, a = 0.01 * rng.standard_normal(n), 0.3 * rng.standard_normal(n), 30.0 * rng.standard_normal(n)
+    rhs = section.catenary.M @ (c.a0 * u + c.a2 * v + c.a3 * a) + damping @ (c.a1 * u + c.a4 * v + c.a5 * a)
+    expected = scipy.sparse.linalg.spsolve(effective, rhs)
+    free = np.empty(len(u))
+    section.catenary_newmark.free_response(np.concatenate([u, v, a]), free)
+    np.testing.assert_allclose(free, expected, rtol=0, atol=1e-12 * np.abs(expected).max())
+
+
+def test_active_set_solution_satisfies_the_contact_and_slack_equations(beijing_tianjin, dsa380):
+    # _solve_active_set eliminates the slack corrections with a cached (I - k_d D_SS)^-1. Whatever it
+    # does inside, its F and c must satisfy the definitions, checked with loads solved by SuperLU:
+    #   F = k_c (p_free - g_head F - N u_corr),   c_j = T_free_j + k_d (u_corr[MW_j] - u_corr[CW_j]),
+    #   u_corr = K_eff^-1 (F N^T + sum_j c_j (e_MW_j - e_CW_j)).
+    plant = Plant(beijing_tianjin, dsa380, PlantScenario(speed_kmh=320.0, spans=4))
+    section = plant.section(0)
+    solver = section.contact
+    x = 2.3 * plant.line.span_m
+    element, xi, length, element_data = solver.contact_element(x)
+    shape = np.array([1 - 3 * xi ** 2 + 2 * xi ** 3, length * (xi - 2 * xi ** 2 + xi ** 3),
+                      3 * xi ** 2 - 2 * xi ** 3, length * (xi ** 3 - xi ** 2)]) * element_data.mask
+    cw, mw = section.catenary.dropper_cw, section.catenary.dropper_mw
+    dropper_x = plant.catenary.mesh.node_x[plant.catenary.mesh.dropper_nodes]
+    slack = sorted(np.argsort(np.abs(dropper_x - x))[:2].tolist())           # the two droppers nearest the contact
+    tension_free = solver.free_tensions(np.zeros(section.catenary.dof_count)) - 40.0
+    head = plant.pantograph_newmark.head_compliance
+    compliance = head + float(shape @ element_data.local_columns @ shape)
+    penetration_free = 0.004
+    force, corrections, wire_shift, _ = solver._solve_active_set(
+        True, slack, penetration_free, compliance, shape, tuple(shape.tolist()), element_data, tension_free)
+    effective, _ = _effective_stiffness(plant, section)
+    load = np.zeros(section.catenary.dof_count)
+    np.add.at(load, element_data.safe_dofs, force * shape)
+    for j, correction in zip(slack, corrections):
+        load[mw[j]] += correction
+        load[cw[j]] -= correction
+    correction_u = scipy.sparse.linalg.spsolve(effective, load)
+    wire = float(shape @ correction_u[element_data.safe_dofs])
+    assert force > 0.0 and len(corrections) == 2 and min(abs(c) for c in corrections) > 1.0    # a real coupling
+    assert force == pytest.approx(plant.kc * (penetration_free - head * force - wire), rel=1e-9)
+    for j, correction in zip(slack, corrections):
+        assert correction == pytest.approx(tension_free[j] + plant.kd * (correction_u[mw[j]] - correction_u[cw[j]]),
+                                           rel=1e-9)
+    assert compliance * force + wire_shift == pytest.approx(head * force + wire, rel=1e-9)
