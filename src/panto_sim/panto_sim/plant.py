@@ -34,13 +34,19 @@ statistic within 0.3 %, but 50 spans into a 100-span line at 320 km/h sigma diff
 rear spans makes the error one-signed (about -1 %) without removing it.
 
 The plant holds parameters and caches only; ``initial_state()`` returns the static state and
-``step(state, u)`` a new state and the outputs. A step is bounded by the banded solve (LAPACK
-dpbtrs, 70-100 us for 4600 DOFs) and the sparse right-hand-side product (~35 us); the rest works
-on Python floats and cached small matrices. The solve is latency-bound, not arithmetic-bound:
-each row of its two triangular sweeps waits for the row before (a 5-term dot product or axpy, a
-subtraction and a division), so doing the same operations in a compiled loop is no faster
-(measured with numba: 140 us against dpbtrs's 124 us on the same machine, bit-identical);
-only a different order of operations, i.e. different round-off, would be.
+``step(state, u)`` a new state and the outputs. What bounds a step (measured on 12 spans, 4608 DOFs,
+bench/plant.py, CPU time on this 2-core machine; 0.11-0.13 ms at 280-360 km/h, 0.16-0.20 ms before):
+about 80 us are BLAS passes over the whole mesh, the rest small calls. The banded solve is 48 us
+(two unit-diagonal dtbsv sweeps without divisions, banded.py): a sweep is latency-bound, each row
+waits for the one before, and OpenBLAS calls its 5-term dot/axpy kernel once per row (~5 ns). The
+right-hand side is 17 us (the predictor, a dgemm on the state, and the product with K alone,
+newmark.py), the velocity/acceleration update 9.5 us (dgemm + dger), plus three vector passes. The
+active set costs 3 us without slack droppers and 11-15 us with 1-3 of them (most steps at 280-360
+km/h), the contact element's cached columns ~5 us per step amortised, and the remaining ~25 numpy
+and BLAS calls on small arrays 0.3-1 us each. A compiled sweep that keeps the last five rows in
+registers takes 9-11 us instead of 23 us (measured with numba, same results to round-off), but
+importing numba and loading its cached kernel costs 0.4-0.7 s per process (1 s to compile the
+first time), more than it saves on a 6000-step run, so the step stays on numpy and BLAS.
 """
 import math
 import operator
@@ -289,9 +295,10 @@ class Plant:
     def step(self, state, actuator_force_N):
         """Advance one step of ``dt`` with the force ``actuator_force_N`` on the last mass.
 
-        The hot path of every run. Besides the banded solve and the sparse product (most of the
-        time), it works on Python floats for the scalars and calls numpy only on whole vectors or
-        on small cached matrices: every small numpy call costs about a microsecond.
+        The hot path of every run. Besides the passes over the whole mesh (the solve, the
+        right-hand side and the rate update: about 2/3 of the time, see the module docstring), it
+        works on Python floats for the scalars and calls numpy only on whole vectors or on small
+        cached matrices: every small numpy call costs 0.3-1 us.
         """
         force = float(actuator_force_N)
         if not math.isfinite(force):
