@@ -47,7 +47,7 @@ class BandedCholesky:
         self.window = self._measure_window()
 
     def solve(self, rhs):
-        """K_eff^{-1} rhs (a new array)."""
+        """K_eff^{-1} rhs for a vector ``rhs`` (a new array)."""
         return self.solve_in_place(np.array(rhs, dtype=float))
 
     def solve_in_place(self, rhs):

@@ -292,8 +292,10 @@ class ContactSolver:
         if contact_active:
             kc = self.kc
             r = [sum(map(operator.mul, column, wire_effect)) for column in q_columns]
-            contact_force = kc * (penetration_free - sum(map(operator.mul, r, free))) \
-                / (1.0 + kc * contact_compliance + kc * sum(map(operator.mul, r, tension_per_force)))
+            stiffness = 1.0 + kc * contact_compliance + kc * sum(map(operator.mul, r, tension_per_force))
+            if stiffness == 0.0:             # as gesv would say; > 0 for any physical state
+                raise np.linalg.LinAlgError('Singular matrix')
+            contact_force = kc * (penetration_free - sum(map(operator.mul, r, free))) / stiffness
             rhs = [t + dt * contact_force for t, dt in zip(free, tension_per_force)]
         else:
             contact_force, rhs = 0.0, free
