@@ -34,16 +34,17 @@ statistic within 0.3 %, but 50 spans into a 100-span line at 320 km/h sigma diff
 rear spans makes the error one-signed (about -1 %) without removing it.
 
 The plant holds parameters and caches only; ``initial_state()`` returns the static state and
-``step(state, u)`` a new state and the outputs. What bounds a step (measured on 12 spans, 4608 DOFs,
-bench/plant.py, CPU time on this 2-core machine; 0.11-0.13 ms at 280-360 km/h, 0.16-0.20 ms before):
-about 80 us are BLAS passes over the whole mesh, the rest small calls. The banded solve is 48 us
-(two unit-diagonal dtbsv sweeps without divisions, banded.py): a sweep is latency-bound, each row
-waits for the one before, and OpenBLAS calls its 5-term dot/axpy kernel once per row (~5 ns). The
-right-hand side is 17 us (the predictor, a dgemm on the state, and the product with K alone,
-newmark.py), the velocity/acceleration update 9.5 us (dgemm + dger), plus three vector passes. The
-active set costs 3 us without slack droppers and 11-15 us with 1-3 of them (most steps at 280-360
-km/h), the contact element's cached columns ~5 us per step amortised, and the remaining ~25 numpy
-and BLAS calls on small arrays 0.3-1 us each. A compiled sweep that keeps the last five rows in
+``step(state, u)`` a new state and the outputs. What bounds a step (12 spans, 4608 DOFs,
+bench/plant.py on this 2-core machine: 0.12-0.14 ms CPU per step at 280-360 km/h, against
+0.19-0.21 ms for the previous step measured back to back): about 80 us are BLAS passes over the
+whole mesh, the other 40-55 us small calls. The banded solve is 48 us (two unit-diagonal dtbsv
+sweeps without divisions, banded.py): a sweep is latency-bound, each row waits for the one
+before, and OpenBLAS calls its 5-term dot/axpy kernel once per row (~5 ns). The right-hand side
+is 17 us (the predictor, a dgemm on the state, and the product with K alone, newmark.py), the
+velocity/acceleration update 9.5 us (dgemm + dger), plus three vector passes. The active set
+costs 3 us without slack droppers and 11-15 us with 1-3 of them (most steps at 280-360 km/h),
+the contact element's cached columns ~5 us per step amortised, and the remaining ~25 numpy and
+BLAS calls on small arrays 0.3-1 us each. A compiled sweep that keeps the last five rows in
 registers takes 9-11 us instead of 23 us (measured with numba, same results to round-off), but
 importing numba and loading its cached kernel costs 0.4-0.7 s per process (1 s to compile the
 first time), more than it saves on a 6000-step run, so the step stays on numpy and BLAS.
