@@ -34,20 +34,27 @@ statistic within 0.3 %, but 50 spans into a 100-span line at 320 km/h sigma diff
 rear spans makes the error one-signed (about -1 %) without removing it.
 
 The plant holds parameters and caches only; ``initial_state()`` returns the static state and
-``step(state, u)`` a new state and the outputs. A step is bounded by the banded solve (LAPACK
-dpbtrs, 70-100 us for 4600 DOFs) and the sparse right-hand-side product (~35 us); the rest works
-on Python floats and cached small matrices. The solve is latency-bound, not arithmetic-bound:
-each row of its two triangular sweeps waits for the row before (a 5-term dot product or axpy, a
-subtraction and a division), so doing the same operations in a compiled loop is no faster
-(measured with numba: 140 us against dpbtrs's 124 us on the same machine, bit-identical);
-only a different order of operations, i.e. different round-off, would be.
+``step(state, u)`` a new state and the outputs. What bounds a step (12 spans, 4608 DOFs,
+bench/plant.py on this 2-core machine: 0.12-0.14 ms CPU per step at 280-360 km/h, against
+0.19-0.21 ms for the previous step measured back to back): about 80 us are BLAS passes over the
+whole mesh, the other 40-55 us small calls. The banded solve is 48 us (two unit-diagonal dtbsv
+sweeps without divisions, banded.py): a sweep is latency-bound, each row waits for the one
+before, and OpenBLAS calls its 5-term dot/axpy kernel once per row (~5 ns). The right-hand side
+is 17 us (the predictor, a dgemm on the state, and the product with K alone, newmark.py), the
+velocity/acceleration update 9.5 us (dgemm + dger), plus three vector passes. The active set
+costs 3 us without slack droppers and 11-15 us with 1-3 of them (most steps at 280-360 km/h),
+the contact element's cached columns ~5 us per step amortised, and the remaining ~25 numpy and
+BLAS calls on small arrays 0.3-1 us each. A compiled sweep that keeps the last five rows in
+registers takes 9-11 us instead of 23 us (measured with numba, same results to round-off), but
+importing numba and loading its cached kernel costs 0.4-0.7 s per process (1 s to compile the
+first time), more than it saves on a 6000-step run, so the step stays on numpy and BLAS.
 """
 import math
 import operator
 import typing
 
 import numpy as np
-from scipy.linalg.blas import daxpy as _daxpy
+from scipy.linalg.blas import daxpy as _daxpy, dgemv as _dgemv
 
 from panto_msgs_py.errors import PantoInputError
 from panto_sim.catenary import DOFS_PER_NODE, Catenary, hermite_shape, hermite_shape_slope
@@ -289,9 +296,10 @@ class Plant:
     def step(self, state, actuator_force_N):
         """Advance one step of ``dt`` with the force ``actuator_force_N`` on the last mass.
 
-        The hot path of every run. Besides the banded solve and the sparse product (most of the
-        time), it works on Python floats for the scalars and calls numpy only on whole vectors or
-        on small cached matrices: every small numpy call costs about a microsecond.
+        The hot path of every run. Besides the passes over the whole mesh (the solve, the
+        right-hand side and the rate update: about 2/3 of the time, see the module docstring), it
+        works on Python floats for the scalars and calls numpy only on whole vectors or on small
+        cached matrices: every small numpy call costs 0.3-1 us.
         """
         force = float(actuator_force_N)
         if not math.isfinite(force):
@@ -330,34 +338,28 @@ class Plant:
         shape = np.array((n0, n1, n2, n3))
         s0, s1, s2, s3 = contact.static_list
         w0, w1, w2, w3 = u_new[contact.safe_dofs].tolist()
-        contact_column = contact.columns @ shape              # K_eff^{-1} N^T on the element's window
         wire_free = (n0 * s0 + n1 * s1 + n2 * s2 + n3 * s3) + self.unevenness(x) + (n0 * w0 + n1 * w1 + n2 * w2 + n3 * w3)
         penetration_free = self._initial_head_height + head_free - wire_free
-        wire_compliance = float(contact_column[contact.local_dofs] @ shape)
+        wire_compliance = float(contact.local_columns.dot(shape).dot(shape))      # N K_eff^{-1} N^T
         contact_compliance = pantograph_newmark.head_compliance + wire_compliance
 
-        dropper_tension0 = section.dropper_tension0
-        nd = len(dropper_tension0)
-        ends = u_new[section.dropper_dofs]                      # [u at MW ends, u at CW ends]
-        tension_free = dropper_tension0 + self.kd * (ends[:nd] - ends[nd:])
-        tension_per_force = contact.tension_per_unit @ shape
+        tension_free = contact_solver.free_tensions(u_new)
         try:
             contact_force, slack, corrections, wire_shift, iterations = contact_solver.solve(
-                penetration_free, contact_compliance, (n0, n1, n2, n3), contact, tension_free, tension_per_force,
-                state.slack)
+                penetration_free, contact_compliance, shape, (n0, n1, n2, n3), contact, tension_free, state.slack)
         except ActiveSetNotSettled as error:
             raise PlantDivergedError(f'the plant diverged at step {step} (t = {step * self.dt:.4f} s): '
                                      f'{error}') from None
 
-        if contact_force != 0.0:
-            _daxpy(contact_column, u_new[contact.lo:contact.hi], a=contact_force)
+        if contact_force != 0.0:       # u += F K_eff^{-1} N^T on the element's window, one BLAS call
+            _dgemv(contact_force, contact.columns, shape, beta=1.0, y=u_new[contact.lo:contact.hi], overwrite_y=1)
         for j, correction in zip(slack, corrections):
             record = contact_solver.dropper(j)
             _daxpy(record.values, u_new[record.lo:record.hi], a=correction)
         catenary_newmark.update_rates(y, y_new)
 
         pantograph_in.append(contact_force)
-        pantograph_new = pantograph_newmark.update @ np.array(pantograph_in)
+        pantograph_new = pantograph_newmark.update.dot(pantograph_in)      # .dot: @ costs 1 us more on small arrays
         m = self.n_masses
         q_new, qd_new, qdd_new = pantograph_new[:m], pantograph_new[m:2 * m], pantograph_new[2 * m:]
         q_values = q_new.tolist()

@@ -4,7 +4,7 @@ import pytest
 import scipy.sparse
 
 from panto_sim import banded
-from panto_sim.banded import BandedCholesky, csr_matvec_into, csr_matvec_public
+from panto_sim.banded import BandedCholesky, CsrProduct
 
 
 def _spd_banded(n, bandwidth, seed=0):
@@ -28,6 +28,25 @@ def test_solve_equals_a_dense_solve():
     work = rhs.copy()
     assert factor.solve_in_place(work) is work
     np.testing.assert_allclose(work, expected, rtol=1e-12, atol=1e-14)
+
+
+def test_unit_diagonal_solve_equals_the_lapack_banded_solve():
+    # solve_in_place runs V^-1 D^-2 V^-T (BLAS dtbsv twice): the same as LAPACK dpbtrs on U to round-off.
+    matrix, _ = _spd_banded(500, 5, seed=5)
+    factor = BandedCholesky(matrix)
+    rhs = np.random.default_rng(6).standard_normal(500)
+    lapack, info = factor._pbtrs(factor.factor, rhs, lower=0)
+    assert info == 0
+    np.testing.assert_allclose(factor.solve(rhs), lapack, rtol=0, atol=1e-14 * np.abs(lapack).max())
+    assert np.all(factor.unit_factor[-1] == 1.0)        # the diagonal band row: dtbsv never reads it (diag=U)
+
+
+def test_in_place_solve_refuses_what_it_cannot_overwrite():
+    # f2py would solve a strided or int copy and return it, leaving the caller's vector unsolved.
+    factor = BandedCholesky(_spd_banded(40, 2)[0])
+    for bad in (np.ones(80)[::2], np.ones(40, dtype=int), np.ones(41)):
+        with pytest.raises(ValueError, match='contiguous float64 vector of 40'):
+            factor.solve_in_place(bad)
 
 
 def test_local_solve_equals_the_full_solve_on_its_window():
@@ -58,25 +77,26 @@ def test_window_is_clipped_at_the_ends():
 def test_private_csr_kernel_gives_the_public_product_bit_for_bit():
     # Pins the scipy-private scipy.sparse._sparsetools.csr_matvec: if scipy drops or changes it,
     # this fails (or the fallback, the public product, is in use and the test is skipped).
-    if csr_matvec_into is csr_matvec_public:
+    if banded._csr_matvec is None:
         pytest.skip('this scipy has no scipy.sparse._sparsetools.csr_matvec: the public fallback is in use')
     assert banded._csr_matvec.__module__.startswith('scipy.sparse')
     rng = np.random.default_rng(3)
     matrix = scipy.sparse.random(300, 900, density=0.02, random_state=4, format='csr')
     matrix.sort_indices()
     x = rng.standard_normal(900)
-    out = np.full(300, np.nan)                     # the kernel accumulates: stale contents must be cleared
-    csr_matvec_into(matrix, x, out)
-    public = np.empty(300)
-    csr_matvec_public(matrix, x, public)
-    assert out.tobytes() == (matrix @ x).tobytes() == public.tobytes()
+    product = CsrProduct(matrix)
+    out = np.full(300, np.nan)                     # the kernel accumulates: into() must clear stale contents
+    product.into(x, out)
+    assert out.tobytes() == (matrix @ x).tobytes()
+    start = rng.standard_normal(300)
+    accumulated = start.copy()
+    product.add_into(x, accumulated)
+    np.testing.assert_allclose(accumulated, start + matrix @ x, rtol=0, atol=1e-14)   # summed in another order
 
 
-def test_csr_product_refuses_a_mismatched_output():
-    if csr_matvec_into is csr_matvec_public:
-        pytest.skip('the public fallback is in use')
-    matrix = scipy.sparse.identity(4, format='csr')
-    with pytest.raises(ValueError, match='shape, dtype or layout'):
-        csr_matvec_into(matrix, np.ones(4), np.empty(5))
-    with pytest.raises(ValueError, match='shape, dtype or layout'):
-        csr_matvec_into(matrix, np.ones(8)[::2], np.empty(4))
+def test_csr_product_refuses_a_mismatched_vector():
+    product = CsrProduct(scipy.sparse.identity(4, format='csr'))
+    for x, out in ((np.ones(4), np.empty(5)), (np.ones(8)[::2], np.empty(4)), (np.ones(5), np.empty(4)),
+                   (np.ones(4, dtype=int), np.empty(4))):
+        with pytest.raises(ValueError, match='shape, dtype or layout'):
+            product.into(x, out)
