@@ -22,7 +22,6 @@ import math
 import pathlib
 
 import numpy as np
-import scipy.optimize
 import yaml
 
 from panto_msgs_py.config import load_yaml_mapping, reject_unknown_keys
@@ -157,6 +156,7 @@ def fit_gaussian_stiffness(positions_m, stiffness_N_per_m, span_m, terms=8, *, m
         d_c = a * (g * 2.0 * r ** 2 / c[:, None] ** 3).sum(axis=2)
         return np.concatenate([d_a, d_b, d_c * dc_dtheta], axis=1)
 
+    import scipy.optimize        # lazy: ~0.3 s of import that a run reading the stored fit must not pay
     best = None
     # Deterministic starts: centres spread evenly over the span, widths at the spacing and at half of it
     # (two starts because a sum of Gaussians has local minima), amplitudes by linear least squares.
