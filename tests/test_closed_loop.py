@@ -11,7 +11,7 @@ from panto_sim.workbench.experiments import compare
 def runs():
     scenario = Scenario(speed_kmh=280.0, spans=6, control=True, seed=3)
     plant = build_plant(scenario)
-    passive = run(scenario.replace(control=False), plant=plant)
+    passive = run(scenario.replace(control=False), plant=plant, estimator=True)   # passive: the estimator when asked
     active = run(scenario, plant=plant)
     return passive, active
 

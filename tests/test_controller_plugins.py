@@ -71,7 +71,7 @@ def test_the_estimated_contact_force_follows_the_plant():
     def keep(outputs, commanded, loop):
         if loop.last_contact_force_N is not None:
             estimates[outputs.step] = loop.last_contact_force_N
-    result = run(scenario, on_step=keep)
+    result = run(scenario, on_step=keep, estimator=True)    # passive: the estimator runs when asked
     series = result.series
     mask = inside(series.position_m, long_window(series.position_m, series.span_m))
     estimate = lowpass(np.array([estimates[k] for k in range(series.steps + 1)]), 1.0 / series.dt_s, 5.0)[mask]
@@ -97,7 +97,8 @@ def test_a_load_cell_on_the_contact_force_sharpens_the_collector_estimate():
     assert loaded.statistics['estimator_rmse']['x1_m'] < 0.5 * plain['x1_m']
     assert loaded.statistics['estimator_rmse']['x1_dot_m_per_s'] < 0.5 * plain['x1_dot_m_per_s']
     # the same displacement noise draws: measurement minus truth identical for the passive twin
-    a, b = run(base.replace(control=False)).series, run(base.replace(control=False, load_cell_noise_N=5.0)).series
+    a, b = (run(base.replace(control=False), estimator=True).series,
+            run(base.replace(control=False, load_cell_noise_N=5.0), estimator=True).series)
     np.testing.assert_array_equal(a.measured_displacement_m - a.pantograph_displacement_m,
                                   b.measured_displacement_m - b.pantograph_displacement_m)
     with pytest.raises(PantoInputError, match='load_cell_noise_N'):

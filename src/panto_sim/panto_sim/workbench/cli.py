@@ -40,7 +40,7 @@ from panto_sim.workbench.controllers_experiment import CONTROLLERS, ControllersO
 from panto_sim.workbench.experiments import ExperimentOptions, experiment_table, run_paper_experiments, to_json
 from panto_sim.workbench.faults_experiment import cmd_faults_experiment
 from panto_sim.workbench.figures import plot_contact_force, plot_design_sweep
-from panto_sim.workbench.loop import run
+from panto_sim.workbench.loop import estimator_runs, run
 from panto_sim.workbench.mcap_run import run_to_mcap
 from panto_sim.workbench.report import DEFAULT_OUT_DIR, json_clean, report_runs
 from panto_sim.workbench.scenario import DEFAULT_LINE, DEFAULT_PANTOGRAPH, Scenario
@@ -137,6 +137,9 @@ def add_scenario_arguments(parser):
                         help="run at or above the contact wire's wave speed sqrt(T/rho) (research)")
     parser.add_argument('--faults', default=None, metavar='FILE',
                         help='sensor, actuator and link faults (config/faults/*.yaml)')
+    parser.add_argument('--estimator', type=_on_off, default=None, metavar='on|off',
+                        help='run the sensors and the estimator (default: with --control on or an .mcap --out; '
+                             'a passive run otherwise skips them: same contact force, no estimator RMSE)')
     parser.add_argument('--gating', type=_on_off, default=False, metavar='on|off',
                         help='chi-square innovation gating in the estimator (default off: the paper\'s filter)')
     parser.add_argument('--supervisor', type=_on_off, default=False, metavar='on|off',
@@ -176,6 +179,7 @@ def cmd_simulate(args):
     scenario = scenario_from_arguments(args)
     _warn('simulate', check_scenario_limits(scenario))
     out = pathlib.Path(args.out) if args.out else None
+    estimator_runs(scenario, args.estimator, recorded=out is not None and out.suffix == '.mcap')  # refused before any run
     plot = None if args.no_plot else pathlib.Path(args.plot) if args.plot else \
         REPO_RUNS / f'simulate_{safe_file_stem(scenario_line(scenario).name, "line name")}_{scenario.speed_kmh:g}kmh.png'
     # every output is checked before the run (a refused run never touches an existing file) and
@@ -195,7 +199,7 @@ def cmd_simulate(args):
                   file=sys.stderr)
             raise
     else:
-        result = run(scenario, progress=not args.json)
+        result = run(scenario, progress=not args.json, estimator=args.estimator)
     summary = dict(result.statistics)
     if out is not None:
         if out.suffix == '.npz':

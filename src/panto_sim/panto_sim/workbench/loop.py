@@ -10,8 +10,12 @@ At control step k (plant step k * m, m = ``control_period_steps``):
     x_hat_k = filter(y_k, u_{k-1})               (PantographEstimator, Eqs. 13-20)
     u_k     = controller(Observation_k)          (the ``controller`` plug-in; default ``hinf``: the stock
                                                   ControlLaw, state feedback, washouts, saturation, Eq. 25)
-and u_k is held on the last mass over the next m plant steps. With ``control`` off the sensors and
-the estimator still run (so the estimator's accuracy can be judged) but u = 0: the passive pantograph.
+and u_k is held on the last mass over the next m plant steps. With ``control`` off u = 0: the passive
+pantograph, and the sensors and the estimator run only when asked (``run(..., estimator=True)``,
+``panto simulate --estimator on``) or recorded (an MCAP file holds the graph's topics): nothing else
+uses their output, and they are a third of a passive run's stepping time. The plant sees u = 0 either
+way, so the contact force is the same bit for bit; the statistics say the estimator did not run
+(``estimator`` False, its counts and RMSE None).
 """
 import dataclasses
 import sys
@@ -179,14 +183,40 @@ def statistics_of(scenario, series, gain, k_bar, plant):
     return stats
 
 
-def run(scenario, *, progress=False, on_step=None, plant=None, mcap_writer=None):
+#: Statistics keys counted by the sensors and the estimator: None when they did not run (0 would
+#: claim a run with no fault, gate or dropout).
+ESTIMATOR_COUNT_KEYS = ('gated_samples', 'missing_samples', 'predict_only_steps', 'dropped_measurements',
+                        'sensor_fault_samples')
+
+
+def estimator_runs(scenario, estimator=None, recorded=False):
+    """Whether a run of ``scenario`` steps the sensors and the estimator.
+
+    ``estimator``: True or False when asked, None for the default: when their output is used, by the
+    controller (``control`` on) or a recording (``recorded``), neither of which can do without them.
+    """
+    if estimator is None:
+        return bool(scenario.control or recorded)
+    if scenario.control and not estimator:
+        raise PantoInputError('estimator=off: control=on feeds the controller the estimate (use estimator=on)')
+    if recorded and not estimator:
+        raise PantoInputError("estimator=off: a recording holds the graph's topics, the estimate among them "
+                              '(use estimator=on)')
+    return bool(estimator)
+
+
+def run(scenario, *, progress=False, on_step=None, plant=None, mcap_writer=None, estimator=None):
     """Run ``scenario`` and return its :class:`Result`.
 
-    ``on_step(outputs, commanded, loop)``: called after every plant step (e.g. an MCAP writer's).
+    ``on_step(outputs, commanded, loop)``: called after every plant step (e.g. an MCAP writer's);
+    ``loop`` is None when the sensors and the estimator do not run.
     ``plant``: a plant already built for this scenario (saves the FE assembly when re-running).
     ``mcap_writer``: a callable ``(plant, scenario, gain, k_bar, thresholds) -> writer`` whose
     ``on_step`` is called every step and which is closed at the end, also on failure.
+    ``estimator``: step the sensors and the estimator (True) or not (False); default (None): with
+    control on or a recording (:func:`estimator_runs`).
     """
+    estimating = estimator_runs(scenario, estimator, recorded=mcap_writer is not None)
     warnings = tuple(check_scenario_limits(scenario))
     plant = build_plant(scenario) if plant is None else plant
     k_bar = catenary_stiffness(scenario)
@@ -204,7 +234,7 @@ def run(scenario, *, progress=False, on_step=None, plant=None, mcap_writer=None)
     status = 'interrupted'
     actuator = build_actuator(scenario, plant)
     try:
-        series = simulate(plant, control_loop=loop, actuator=actuator,
+        series = simulate(plant, control_loop=loop if estimating else None, actuator=actuator,
                           steps=last_step(plant.total_steps, plant.speed, plant.dt, scenario.distance_m, scenario.duration_s),
                           analysis_spans=scenario.analysis_spans, progress=progress,
                           on_step=each_step if callbacks else None)
@@ -220,6 +250,9 @@ def run(scenario, *, progress=False, on_step=None, plant=None, mcap_writer=None)
     if loop.host is not None:
         statistics.update({'controller': scenario.controller, 'controller_refusals': loop.host.refusals})
     statistics.update(fault_statistics(scenario, loop, actuator))
+    statistics['estimator'] = estimating
+    if not estimating:
+        statistics.update(dict.fromkeys(ESTIMATOR_COUNT_KEYS))
     return Result(scenario=scenario, statistics=statistics, series=series,
                   gain=gain, thresholds_N=thresholds, catenary_stiffness_N_per_m=k_bar, plant=plant,
                   warnings=warnings)

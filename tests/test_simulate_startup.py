@@ -1,0 +1,60 @@
+"""``panto simulate`` pays only for what it uses (issue 11, item 6), checked by what runs and what is
+imported, never by timing (bench/startup.py measures the time)."""
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from panto_msgs_py.errors import PantoInputError
+from panto_sim.metrics import STATISTIC_KEYS
+from panto_sim.workbench import Scenario, run
+from panto_sim.workbench.design import build_plant
+from panto_sim.workbench.loop import ESTIMATOR_COUNT_KEYS
+
+SHORT = Scenario(speed_kmh=320.0, spans=4, seed=4)
+
+
+@pytest.fixture(scope='module')
+def passive_runs():
+    plant = build_plant(SHORT)
+    return run(SHORT, plant=plant), run(SHORT, plant=plant, estimator=True)
+
+
+def test_a_passive_run_skips_the_estimator_and_keeps_the_contact_force_bit_for_bit(passive_runs):
+    skipped, asked = passive_runs
+    for name in ('contact_force_N', 'pantograph_displacement_m', 'applied_force_N', 'support_uplift_max_m'):
+        np.testing.assert_array_equal(getattr(skipped.series, name), getattr(asked.series, name), err_msg=name)
+    for key in STATISTIC_KEYS + ('std_N_window_range', 'collector_acceleration_std_m_per_s2'):
+        assert skipped.statistics[key] == asked.statistics[key], key
+    # what did not run says so: no estimate, no measurement, and None (not 0) for its counts
+    assert skipped.series.estimated_state is None and skipped.series.measured_displacement_m is None
+    assert skipped.statistics['estimator'] is False and skipped.statistics['estimator_rmse'] is None
+    assert all(skipped.statistics[key] is None for key in ESTIMATOR_COUNT_KEYS)
+    # asked: the filter ran at every step (control period 1), its counts are counts
+    assert asked.statistics['estimator'] is True
+    assert np.isfinite(asked.series.estimated_state).all()
+    assert asked.statistics['estimator_rmse']['x1_m'] > 0.0
+    assert all(asked.statistics[key] == 0 for key in ESTIMATOR_COUNT_KEYS)
+
+
+def test_the_controller_and_a_recording_need_the_estimator(tmp_path):
+    with pytest.raises(PantoInputError, match='estimator=off: control=on'):
+        run(SHORT.replace(control=True), estimator=False)
+    active = run(SHORT.replace(control=True, distance_m=5.0, catenary_stiffness_N_per_m=4000.0))
+    assert active.statistics['estimator'] is True and active.series.estimated_state is not None
+
+
+@pytest.mark.parametrize('flags, message', [
+    (['--control', 'on', '--estimator', 'off'],
+     'panto simulate: error: estimator=off: control=on feeds the controller the estimate (use estimator=on)'),
+    (['--estimator', 'off', '--out', 'x.mcap'],
+     "panto simulate: error: estimator=off: a recording holds the graph's topics, the estimate among them "
+     '(use estimator=on)'),
+    (['--estimator', 'maybe'], "panto simulate: error: argument --estimator: 'maybe' must be on or off"),
+])
+def test_estimator_off_where_it_is_needed_is_one_line(tool, tmp_path, flags, message):
+    completed = tool('panto', 'simulate', '--spans', '3', '--json', *flags, cwd=tmp_path)
+    assert completed.returncode == 2 and completed.stderr.strip() == message
+    assert not (tmp_path / 'x.mcap').exists()
