@@ -58,3 +58,25 @@ def test_estimator_off_where_it_is_needed_is_one_line(tool, tmp_path, flags, mes
     completed = tool('panto', 'simulate', '--spans', '3', '--json', *flags, cwd=tmp_path)
     assert completed.returncode == 2 and completed.stderr.strip() == message
     assert not (tmp_path / 'x.mcap').exists()
+
+
+QUICK = ['--spans', '4', '--speed', '320', '--distance', '60']
+
+
+def test_json_writes_no_plot_unless_asked(tool, tmp_path):
+    completed = tool('panto', 'simulate', *QUICK, '--json', cwd=tmp_path)
+    assert completed.returncode == 0, completed.stderr
+    assert 'plot' not in json.loads(completed.stdout) and not (tmp_path / 'runs').exists()
+    asked = tool('panto', 'simulate', *QUICK, '--json', '--plot', tmp_path / 'f.png', cwd=tmp_path)
+    assert asked.returncode == 0, asked.stderr
+    assert json.loads(asked.stdout)['plot'] == str(tmp_path / 'f.png') and (tmp_path / 'f.png').stat().st_size > 10_000
+
+
+def test_the_table_comes_first_and_the_plot_at_the_end(tool, tmp_path):
+    completed = tool('panto', 'simulate', *QUICK, cwd=tmp_path)
+    assert completed.returncode == 0, completed.stderr
+    lines = completed.stdout.strip().splitlines()
+    assert lines[0].startswith('| quantity') and lines[-1] == 'plot: runs/simulate_beijing_tianjin_320kmh.png'
+    assert (tmp_path / 'runs' / 'simulate_beijing_tianjin_320kmh.png').stat().st_size > 10_000
+    skipped = tool('panto', 'simulate', *QUICK, '--no-plot', cwd=tmp_path / 'runs')
+    assert skipped.returncode == 0 and 'plot' not in skipped.stdout and not (tmp_path / 'runs' / 'runs').exists()

@@ -180,8 +180,13 @@ def cmd_simulate(args):
     _warn('simulate', check_scenario_limits(scenario))
     out = pathlib.Path(args.out) if args.out else None
     estimator_runs(scenario, args.estimator, recorded=out is not None and out.suffix == '.mcap')  # refused before any run
-    plot = None if args.no_plot else pathlib.Path(args.plot) if args.plot else \
-        REPO_RUNS / f'simulate_{safe_file_stem(scenario_line(scenario).name, "line name")}_{scenario.speed_kmh:g}kmh.png'
+    # the plot when asked (--plot), else by default only with the table (--json is for scripts: no PNG
+    # unless asked), and there written after the table is printed (matplotlib is ~0.6 s of import and drawing)
+    if args.no_plot or (args.json and not args.plot):
+        plot = None
+    else:
+        plot = pathlib.Path(args.plot) if args.plot else REPO_RUNS / (
+            f'simulate_{safe_file_stem(scenario_line(scenario).name, "line name")}_{scenario.speed_kmh:g}kmh.png')
     # every output is checked before the run (a refused run never touches an existing file) and
     # written to NAME.partial.SUFFIX, moved onto NAME only when complete
     if out is not None:
@@ -207,14 +212,22 @@ def cmd_simulate(args):
                 with open(temporary, 'wb') as stream:         # a file object: numpy appends no suffix
                     result.series.save_npz(stream)
         summary['out'] = str(out)
-    if plot is not None:
-        plant = result.plant
-        with atomic_output(plot, overwrite=True, what='--plot') as temporary:
-            plot_contact_force(temporary, [result.series], ['controlled' if scenario.control else 'passive'],
-                               f'{plant.line.name}, {plant.pantograph.name}, {scenario.speed_kmh:g} km/h')
+    if plot is not None and args.json:           # one JSON object: the plot is written before it names it
+        _write_plot(plot, scenario, result)
         summary['plot'] = str(plot)
     _print(summary, args.json)
+    if plot is not None and not args.json:       # the table first, the plot at the end
+        sys.stdout.flush()
+        _write_plot(plot, scenario, result)
+        print(f'\nplot: {plot}')
     return 0
+
+
+def _write_plot(plot, scenario, result):
+    plant = result.plant
+    with atomic_output(plot, overwrite=True, what='--plot') as temporary:
+        plot_contact_force(temporary, [result.series], ['controlled' if scenario.control else 'passive'],
+                           f'{plant.line.name}, {plant.pantograph.name}, {scenario.speed_kmh:g} km/h')
 
 
 def cmd_validate(args):
@@ -415,8 +428,10 @@ def make_parser():
     simulate_parser.add_argument('--json', action='store_true', help='print one JSON object on stdout')
     simulate_parser.add_argument('--out', default=None,
                                  help='write the run: NAME.mcap (the graph\'s topics, replayable) or NAME.npz (arrays)')
-    simulate_parser.add_argument('--plot', default=None, help='PNG of contact force vs position (default under runs/)')
-    simulate_parser.add_argument('--no-plot', action='store_true', help='do not write the PNG')
+    simulate_parser.add_argument('--plot', default=None,
+                                 help='PNG of contact force vs position (default: runs/simulate_LINE_SPEEDkmh.png '
+                                      'after the table; none with --json unless given)')
+    simulate_parser.add_argument('--no-plot', action='store_true', help='do not write the PNG of a table run')
     simulate_parser.add_argument('--overwrite', action='store_true', help='replace an existing --out file')
     simulate_parser.set_defaults(handler=cmd_simulate)
 
