@@ -80,3 +80,36 @@ def test_the_table_comes_first_and_the_plot_at_the_end(tool, tmp_path):
     assert (tmp_path / 'runs' / 'simulate_beijing_tianjin_320kmh.png').stat().st_size > 10_000
     skipped = tool('panto', 'simulate', *QUICK, '--no-plot', cwd=tmp_path / 'runs')
     assert skipped.returncode == 0 and 'plot' not in skipped.stdout and not (tmp_path / 'runs' / 'runs').exists()
+
+
+# every module a passive run must not load: the H-infinity synthesis (cvxpy), the figures
+# (matplotlib), the stiffness fit (scipy.optimize: the stored fit is read) and scipy.signal (the
+# 0-20 Hz band is panto_sim.butterworth; scipy.signal would load scipy.optimize and scipy.stats too)
+HEAVY = ('cvxpy', 'matplotlib', 'scipy.optimize', 'scipy.signal', 'scipy.stats')
+PROBE = """
+import contextlib, io, json, sys
+import panto_sim.workbench.design as design
+from panto_sim.workbench.cli import main
+fits = []
+original_fit = design.fit_catenary_stiffness
+design.fit_catenary_stiffness = lambda *args, **kwargs: fits.append(args) or original_fit(*args, **kwargs)
+with contextlib.redirect_stdout(io.StringIO()) as out:
+    code = main(sys.argv[1:])
+print(json.dumps({'code': code, 'loaded': [m for m in %r if m in sys.modules], 'fits': len(fits),
+                  'statistics': json.loads(out.getvalue())}))
+""" % (HEAVY,)
+
+
+def _probe(*flags, cwd):
+    completed = subprocess.run([sys.executable, '-c', PROBE, 'simulate', *flags], capture_output=True, text=True,
+                               timeout=300, cwd=cwd)
+    assert completed.returncode == 0, completed.stderr
+    return json.loads(completed.stdout)
+
+
+def test_a_passive_simulate_loads_no_synthesis_no_figures_no_fit(tmp_path):
+    probe = _probe('--speed', '320', '--spans', '4', '--json', cwd=tmp_path)
+    assert probe['code'] == 0 and probe['loaded'] == [] and probe['fits'] == 0
+    assert probe['statistics']['estimator'] is False and probe['statistics']['std_N'] > 0.0
+    # the stored Eq. (9) fit of the line (config/stiffness/, its digest matches): its k_bar, not a new fit
+    assert probe['statistics']['catenary_stiffness_N_per_m'] == pytest.approx(4274.01, abs=0.01)

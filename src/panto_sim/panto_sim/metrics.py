@@ -15,7 +15,8 @@ Windows (positions along the line, m):
   differs by 4-19 % between such windows, so ``std_N_window_range`` goes with every sigma.
 
 Signals: the contact force and the collector acceleration are low-passed at 20 Hz (4th-order
-Butterworth, forward and backward so no phase lag: scipy.signal.sosfiltfilt) over the whole record
+Butterworth, forward and backward so no phase lag: scipy.signal.sosfiltfilt's numbers, computed by
+panto_sim.butterworth without scipy.signal's ~0.8 s import) over the whole record
 and then evaluated inside the window; statistical extremes are mean +/- 3 sigma; loss of contact
 is the share of the window's samples with zero **unfiltered** contact force (a filtered force
 smooths a lift-off away); the uplift at support is the largest contact-wire uplift at any
@@ -26,6 +27,7 @@ import math
 import numpy as np
 
 from panto_msgs_py.errors import PantoInputError, require_range
+from panto_sim.butterworth import butter_lowpass_sos, sosfiltfilt
 
 STATISTIC_KEYS = ('mean_force_N', 'std_N', 'stat_max_N', 'stat_min_N', 'actual_max_N', 'actual_min_N',
                   'max_uplift_at_support_mm', 'loss_of_contact_percent')
@@ -91,14 +93,13 @@ def _window_mask(position_m, window, what='the analysis section'):
 
 def lowpass(signal, sample_rate_hz, cutoff_hz=FORCE_BAND_HZ, order=4):
     """Zero-phase Butterworth low-pass (the standard's 0-20 Hz band)."""
-    import scipy.signal          # lazy: ~1 s of import that a node's start-up (and its signal window) must not pay
     if cutoff_hz >= 0.5 * sample_rate_hz:
         return np.asarray(signal, dtype=float).copy()
-    sos = scipy.signal.butter(order, cutoff_hz, fs=sample_rate_hz, output='sos')
+    sos = butter_lowpass_sos(order, cutoff_hz, sample_rate_hz)
     signal = np.asarray(signal, dtype=float)
     if signal.size <= 3 * (2 * len(sos) + 1):      # sosfiltfilt's edge padding needs more samples
         raise PantoInputError(f'{signal.size} samples are too few to low-pass at {cutoff_hz:g} Hz; run longer')
-    return scipy.signal.sosfiltfilt(sos, signal)
+    return sosfiltfilt(sos, signal)
 
 
 def rms(values):
@@ -195,7 +196,7 @@ def long_window_mean(position_m, contact_force_N, span_m):
 
 def control_force_spectrum(commanded_force_N, position_m, span_m, dt_s):
     """Welch PSD (4 s Hann segments, mean removed) of the commanded force over the long window: (f, psd)."""
-    import scipy.signal          # lazy: see lowpass
+    import scipy.signal          # lazy: ~0.8 s of import that a run without a control force must not pay
     force = np.asarray(commanded_force_N, dtype=float)[inside(position_m, long_window(position_m, span_m))]
     segment = min(len(force), int(round(SPECTRUM_SEGMENT_S / dt_s)))
     if segment < 16:
@@ -208,6 +209,8 @@ def dominant_frequency(commanded_force_N, position_m, span_m, dt_s):
 
     The two-span section alone (1-1.2 s) resolves only ~1 Hz; the long window resolves 0.25 Hz.
     """
+    if not np.any(commanded_force_N):      # u = 0 (passive): no spectrum, and no scipy.signal import for it
+        return None
     frequencies, power = control_force_spectrum(commanded_force_N, position_m, span_m, dt_s)
     if power[1:].size == 0 or not np.max(power[1:]) > 0.0:
         return None
