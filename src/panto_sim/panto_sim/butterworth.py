@@ -54,20 +54,23 @@ def sosfiltfilt(sos, signal):
 
 
 def _sosfilt(sos, x, zi):
-    """The cascade of transposed direct form II sections (scipy.signal._sosfilt), on a copy of ``x``."""
-    out = np.array(x, dtype=np.float64, order='C')
-    coefficients = [tuple(float(c) for c in section) for section in sos]
-    state = [[float(zi[s, 0]), float(zi[s, 1])] for s in range(len(coefficients))]
-    values = out.tolist()
-    for n, x_cur in enumerate(values):
-        for (b0, b1, b2, _, a1, a2), z_s in zip(coefficients, state):
-            x_new = b0 * x_cur + z_s[0]
-            z_s[0] = b1 * x_cur - a1 * x_new + z_s[1]
-            z_s[1] = b2 * x_cur - a2 * x_new
-            x_cur = x_new
-        values[n] = x_cur
-    out[:] = values
-    return out
+    """The cascade of transposed direct form II sections (scipy.signal._sosfilt) on a copy of ``x``.
+
+    One section after the other over the whole signal: each output sample sees the same operations
+    in the same order as scipy's sample-by-sample loop over the sections.
+    """
+    values = np.asarray(x, dtype=np.float64).tolist()
+    for section in range(sos.shape[0]):
+        b0, b1, b2, _, a1, a2 = (float(c) for c in sos[section])
+        z0, z1 = float(zi[section, 0]), float(zi[section, 1])
+        filtered = []
+        for x_cur in values:
+            x_new = b0 * x_cur + z0
+            z0 = b1 * x_cur - a1 * x_new + z1
+            z1 = b2 * x_cur - a2 * x_new
+            filtered.append(x_new)
+        values = filtered
+    return np.array(values, dtype=np.float64)
 
 
 def _sosfilt_zi(sos):
