@@ -43,7 +43,7 @@ def scenario_line(scenario):
     return line
 
 
-def check_scenario_limits(scenario, line=None):
+def check_scenario_limits(scenario, line=None, pantograph=None):
     """Refuse what the machine or the physics cannot run; returns the warnings (one line each).
 
     * memory: the histories and the FE model, estimated from the sizes before anything is built,
@@ -52,19 +52,25 @@ def check_scenario_limits(scenario, line=None):
       (refused unless ``allow_supercritical``); above 70 % of it (EN 50119), a warning.
     """
     line = scenario_line(scenario) if line is None else line
+    pantograph = load_pantograph(scenario.pantograph) if pantograph is None else pantograph
     steps, dofs, supports = run_size(line, scenario.plant_scenario())
-    check_run_memory(estimate_run_bytes(steps, dofs, load_pantograph(scenario.pantograph).mass_count, supports),
+    check_run_memory(estimate_run_bytes(steps, dofs, pantograph.mass_count, supports),
                      what=f'speed={scenario.speed_kmh:g} km/h, spans={scenario.spans}, dt={scenario.dt_s:g} s')
     warnings = [check_speed_against_wave_speed(line, scenario.speed_kmh, allow_supercritical=scenario.allow_supercritical),
                 mesh_warning(scenario.plant_scenario())]
     return [warning for warning in warnings if warning]
 
 
-def build_plant(scenario):
-    """The plant of ``scenario`` (panto_sim.plant.Plant), after :func:`check_scenario_limits`."""
-    line = scenario_line(scenario)
-    check_scenario_limits(scenario, line)
-    return Plant(line, load_pantograph(scenario.pantograph), scenario.plant_scenario())
+def build_plant(scenario, line=None, pantograph=None):
+    """The plant of ``scenario`` (panto_sim.plant.Plant), after :func:`check_scenario_limits`.
+
+    ``line``, ``pantograph``: the scenario's, when the caller has loaded them already (each is a YAML
+    file read and validated: the run reads it once).
+    """
+    line = scenario_line(scenario) if line is None else line
+    pantograph = load_pantograph(scenario.pantograph) if pantograph is None else pantograph
+    check_scenario_limits(scenario, line, pantograph)
+    return Plant(line, pantograph, scenario.plant_scenario())
 
 
 def line_digest(line):
@@ -118,11 +124,14 @@ def scenario_stiffness_fit(scenario):
     return _fit_of(scenario_line(scenario))
 
 
-def catenary_stiffness(scenario):
-    """k_bar of ``scenario`` in N/m: its explicit value, else the span mean of the line's Eq. (9) fit."""
+def catenary_stiffness(scenario, line=None):
+    """k_bar of ``scenario`` in N/m: its explicit value, else the span mean of the line's Eq. (9) fit.
+
+    ``line``: the scenario's line (:func:`scenario_line`) when the caller has loaded it already.
+    """
     if scenario.catenary_stiffness_N_per_m is not None:
         return float(scenario.catenary_stiffness_N_per_m)
-    return _stiffness_of(scenario_line(scenario))
+    return _stiffness_of(scenario_line(scenario) if line is None else line)
 
 
 @functools.lru_cache(maxsize=64)

@@ -36,7 +36,7 @@ from panto_sim.offline import RunResult, simulate
 from panto_sim.plant import PlantDivergedError
 from panto_sim.sensors import SensorStage
 from panto_sim.workbench.design import (build_plant, catenary_stiffness, check_scenario_limits, scenario_gain,
-                                        scenario_stiffness_fit)
+                                        scenario_line, scenario_stiffness_fit)
 from panto_sim.workbench.fault_loop import actuator_with_faults, fault_statistics, scenario_faults, supervised_host
 from panto_sim.workbench.scenario import parse_actuator
 
@@ -217,9 +217,11 @@ def run(scenario, *, progress=False, on_step=None, plant=None, mcap_writer=None,
     control on or a recording (:func:`estimator_runs`).
     """
     estimating = estimator_runs(scenario, estimator, recorded=mcap_writer is not None)
-    warnings = tuple(check_scenario_limits(scenario))
-    plant = build_plant(scenario) if plant is None else plant
-    k_bar = catenary_stiffness(scenario)
+    line = scenario_line(scenario)            # read once: the checks, the plant and k_bar share it
+    pantograph = load_pantograph(scenario.pantograph)
+    warnings = tuple(check_scenario_limits(scenario, line, pantograph))
+    plant = build_plant(scenario, line, pantograph) if plant is None else plant
+    k_bar = catenary_stiffness(scenario, line)
     gain = scenario_gain(scenario, k_bar)
     thresholds = None
     if scenario.threshold:
