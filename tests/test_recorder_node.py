@@ -171,7 +171,7 @@ def test_plant_graph_ignores_the_recorder_and_waits_for_its_matches(tmp_path):
     from panto_sim.plant_node import PlantNode
     with ros_context() as context:
         plant = PlantNode(context=context, parameter_overrides=overrides(dict(
-            SCENARIO, distance_m=5.0, wait_for_recorder=True, startup_settle_s=0.0)))
+            SCENARIO, distance_m=5.0, wait_for_recorder=True, startup_settle_s=0.0, record_feed=False)))
         recorder = _recorder(context, tmp_path / 'wait.mcap')
         other = rclpy.create_node('stand_ins', context=context)
         executor = SingleThreadedExecutor(context=context)
