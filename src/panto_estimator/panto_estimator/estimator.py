@@ -16,7 +16,8 @@ import numpy as np
 
 from panto_estimator.fading_kalman import (DEFAULT_ALPHA, DEFAULT_DISTURBANCE_VARIANCE_N2, DEFAULT_INITIAL_VARIANCE,
                                            DEFAULT_MEASUREMENT_VARIANCE_M2, DEFAULT_PROCESS_VARIANCE,
-                                           FadingKalmanFilter, FilterState, filter_predict, pantograph_filter_model)
+                                           FadingKalmanFilter, FilterState, all_finite, filter_prior,
+                                           pantograph_filter_model)
 from panto_estimator.gating import DEFAULT_GATE_THRESHOLD, robust_update
 from panto_msgs_py.errors import require_range
 from panto_msgs_py.param_check import check_fields
@@ -92,6 +93,8 @@ class PantographEstimator:
         self.last_nis = 0.0
         self.uplift_force_N = float(uplift_force_N)
         self.catenary_stiffness_N_per_m = float(catenary_stiffness_N_per_m)
+        # where d sits in x (None: the paper's 2n-state model), for the contact force read at every step
+        self._disturbance_index = model.estimate_size if model.state_size > model.estimate_size else None
 
     def step(self, measurement, previous_force_N):
         """x_hat_k = [x1, x1', ..., xn, xn'] from y_k and the force u_{k-1} applied over the last period.
@@ -100,10 +103,10 @@ class PantographEstimator:
         channel is rejected. Without either, the paper's filter step, unchanged.
         """
         y = np.asarray(measurement, dtype=float)
-        if self.gate_threshold is None and np.isfinite(y).all():
-            return self.filter.step(measurement, [previous_force_N])
+        if self.gate_threshold is None and all_finite(y):
+            return self.filter.step(y, (previous_force_N,))
         model, state = self.filter.model, self.filter.state
-        x_prior, P_prior, _, _ = filter_predict(model, state, [previous_force_N])
+        x_prior, P_prior = filter_prior(model, state, (previous_force_N,))
         update = robust_update(x_prior, P_prior, y, model.C_d, model.R, model.y_op, self.gate_threshold)
         self.gated_samples += update.gated
         self.missing_samples += update.missing
@@ -126,10 +129,10 @@ class PantographEstimator:
         notes of ``fading_kalman``) is the rest of the contact force (0 in the paper's 2n-state model).
         """
         x = self.filter.state.x
-        disturbance = self.filter.disturbance_estimate_N
+        index = self._disturbance_index
         return self.uplift_force_N + self.catenary_stiffness_N_per_m * float(x[0]) + (
-            disturbance if disturbance is not None else 0.0)
+            float(x[index]) if index is not None else 0.0)
 
     def prepare(self, previous_force_N):
         """Predict with u_{k-1} before y_k arrives (the node does it while the plant steps); same numbers."""
-        self.filter.predict([previous_force_N])
+        self.filter.predict((previous_force_N,))

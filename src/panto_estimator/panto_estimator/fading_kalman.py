@@ -48,11 +48,27 @@ that knows k(t) exactly, which no real filter does.
 
 All noise covariances (``Q``, ``R``, ``P0``) and ``alpha`` are per filter step, as in the paper
 (Sec. IV-A gives them without a step size); the tests use a 1 ms control period.
+
+Cost per step (the estimator runs at the 1 kHz control rate)
+------------------------------------------------------------
+The arrays are tiny (7 x 7), so a step costs what its numpy calls cost (about 1 us each), not
+its flops. The step therefore makes each product once (C_d P_{k+1|k} serves S and the gain), takes
+I from a cache, solves S K^T = C_d P with LAPACK dgesv directly (the LU routine np.linalg.solve
+calls, without its per-call set-up), uses ``np.dot`` (the same BLAS call as ``@``, less dispatch)
+and checks y and u once per step. The covariance half (Eqs. 19, 16, 20) does not depend on the
+data: from the same P_{k|k} it gives the same P_{k+1|k}, K_{k+1}, P_{k+1|k+1} bit for bit, so
+:class:`FadingKalmanModel` keeps the last few results by the bytes of P_{k|k} and reuses them when
+P repeats (in floating point the recursion ends in a short cycle, after about 3000-4500 steps on
+the DSA380 models: a fixed point, or a cycle of 2 to 34 steps). Every number is the one the
+equations give, computed in the order they are written.
 """
 import dataclasses
+import functools
+import math
 
 import numpy as np
 import scipy.linalg
+import scipy.linalg.lapack
 
 from panto_msgs_py.errors import PantoInputError, require_range
 
@@ -79,9 +95,40 @@ def discretize(A, B, dt):
 
 def predict(x, P, A_d, B_d, u, Q, alpha=1.0):
     """Prediction step; returns (x_prior, P_prior)."""
-    x_prior = A_d @ x + B_d @ np.atleast_1d(u)      # x_{k+1|k} = A_d x_{k|k} + B_d u_k          (Eq. 14)
-    P_prior = alpha * (A_d @ P @ A_d.T) + Q         # P_{k+1|k} = alpha A_d P_{k|k} A_d^T + Q_k  (Eq. 19; alpha=1: Eq. 15)
+    x_prior = _prior_state(x, A_d, B_d, np.atleast_1d(u))
+    P_prior = _prior_covariance(P, A_d, Q, alpha)
     return x_prior, P_prior
+
+
+def _prior_state(x, A_d, B_d, u):
+    return np.dot(A_d, x) + np.dot(B_d, u)           # x_{k+1|k} = A_d x_{k|k} + B_d u_k          (Eq. 14)
+
+
+def _prior_covariance(P, A_d, Q, alpha):
+    P_prior = np.dot(np.dot(A_d, P), A_d.T)        # A_d P_{k|k} A_d^T
+    P_prior *= alpha                                # P_{k+1|k} = alpha A_d P_{k|k} A_d^T + Q_k  (Eq. 19; alpha=1: Eq. 15)
+    P_prior += Q
+    return P_prior
+
+
+@functools.lru_cache(maxsize=16)
+def _identity(size):
+    """I of the Joseph form, made once per size (read-only: it is shared)."""
+    identity = np.eye(size)
+    identity.setflags(write=False)
+    return identity
+
+
+def _solve(S, rhs):
+    """S^{-1} rhs by LU with partial pivoting: LAPACK dgesv, the routine np.linalg.solve calls (same numbers).
+
+    Returned C-ordered, as np.linalg.solve returns it: the products with K = solution^T then take the
+    same BLAS paths (a gemv on a transposed layout sums in another order: not the same bits).
+    """
+    _, _, solution, info = scipy.linalg.lapack.dgesv(S, rhs)
+    if info != 0:
+        raise np.linalg.LinAlgError('Singular matrix')      # np.linalg.solve's error for the same S
+    return np.ascontiguousarray(solution)
 
 
 def update(x_prior, P_prior, y, C_d, R):
@@ -93,18 +140,22 @@ def update(x_prior, P_prior, y, C_d, R):
 
 def update_covariance(P_prior, C_d, R):
     """The part of the update that does not need y: (gain, P_{k+1|k+1}, S)."""
-    S = C_d @ P_prior @ C_d.T + R                   # S = C_d P_{k+1|k} C_d^T + R_k                    (Eq. 16)
-    gain = np.linalg.solve(S, C_d @ P_prior).T      # K_{k+1} = P_{k+1|k} C_d^T S^{-1}  (S, P symmetric) (Eq. 16)
-    I_KC = np.eye(P_prior.shape[0]) - gain @ C_d    # I - K_{k+1} C_d
-    P = I_KC @ P_prior @ I_KC.T + gain @ R @ gain.T  # P_{k+1|k+1} = (I-KC) P (I-KC)^T + K R K^T      (Eq. 20)
-    P = 0.5 * (P + P.T)                             # remove rounding asymmetry (P is symmetric in exact arithmetic)
+    CP = np.dot(C_d, P_prior)                       # C_d P_{k+1|k}, once: it is in S and in the gain
+    S = np.dot(CP, C_d.T)
+    S += R                                          # S = C_d P_{k+1|k} C_d^T + R_k                    (Eq. 16)
+    gain = _solve(S, CP).T                          # K_{k+1} = P_{k+1|k} C_d^T S^{-1}  (S, P symmetric) (Eq. 16)
+    I_KC = _identity(P_prior.shape[0]) - np.dot(gain, C_d)    # I - K_{k+1} C_d
+    P = np.dot(np.dot(I_KC, P_prior), I_KC.T)
+    P += np.dot(np.dot(gain, R), gain.T)            # P_{k+1|k+1} = (I-KC) P (I-KC)^T + K R K^T      (Eq. 20)
+    P = P + P.T
+    P *= 0.5                                        # remove rounding asymmetry (P is symmetric in exact arithmetic)
     return gain, P, S
 
 
 def update_state(x_prior, gain, y, C_d):
     """The part that does: (x_{k+1|k+1}, innovation)."""
-    innovation = y - C_d @ x_prior                  # y_{k+1} - y_hat_{k+1|k}, y_hat = C_d x_{k+1|k}  (Eq. 17)
-    x = x_prior + gain @ innovation                 # x_{k+1|k+1} = x_{k+1|k} + K_{k+1} innovation     (Eq. 17)
+    innovation = y - np.dot(C_d, x_prior)           # y_{k+1} - y_hat_{k+1|k}, y_hat = C_d x_{k+1|k}  (Eq. 17)
+    x = x_prior + np.dot(gain, innovation)          # x_{k+1|k+1} = x_{k+1|k} + K_{k+1} innovation     (Eq. 17)
     return x, innovation
 
 
@@ -193,6 +244,11 @@ class FadingKalmanModel:
             if isinstance(value, np.ndarray):
                 value.setflags(write=False)
             object.__setattr__(self, name, value)
+        # derived once (the step runs at the control rate): the expected shapes of u and y, and the
+        # covariance results by the bytes of P_{k|k} (module notes; a pure function of P, so sharing is safe)
+        object.__setattr__(self, '_input_shape', (B_d.shape[1],))
+        object.__setattr__(self, '_measurement_shape', (p,))
+        object.__setattr__(self, '_covariance_memo', {})
 
     @property
     def state_size(self):
@@ -217,31 +273,73 @@ def initial_state(model):
     return FilterState(x=model.x0.copy(), P=model.P0.copy(), step_count=0)
 
 
+def all_finite(array):
+    """Are all entries of the float array ``array`` finite? (math.isfinite on its few floats: a fifth of
+    the cost of np.isfinite(...).all() on a vector of 3-7 entries, the same answer.)"""
+    return all(map(math.isfinite, (array if array.ndim == 1 else array.reshape(-1)).tolist()))
+
+
+def _vector(values):
+    vector = np.asarray(values, dtype=float)
+    return vector if vector.ndim == 1 else vector.reshape(-1)
+
+
 def _checked_input(model, u_prev):
-    u = np.asarray(u_prev, dtype=float).reshape(-1)
-    if u.shape != (model.B_d.shape[1],):
+    u = _vector(u_prev)
+    if u.shape != model._input_shape:
         raise PantoInputError(f'filter.step: u_prev has {u.size} entries, the model has {model.B_d.shape[1]} inputs')
-    if not np.all(np.isfinite(u)):
+    if not all_finite(u):
         raise PantoInputError('filter.step: y and u_prev must be finite numbers')
     return u
 
 
 def _checked_measurement(model, y):
-    y = np.asarray(y, dtype=float).reshape(-1)
-    if y.shape != (model.measurement_size,):
+    y = _vector(y)
+    if y.shape != model._measurement_shape:
         raise PantoInputError(f'filter.step: y has {y.size} entries, the model measures {model.measurement_size}')
-    if not np.all(np.isfinite(y)):
+    if not all_finite(y):
         raise PantoInputError('filter.step: y and u_prev must be finite numbers')
     return y
 
 
+#: Covariance results a model keeps (module notes): the recursion ends in a cycle of 1-34 steps on the
+#: DSA380 models tried (k_bar 2750-4274 N/m, with and without d; measured), kept whole up to 64 (~80 kB).
+COVARIANCE_MEMO_SIZE = 64
+
+
+def _covariance_step(model, P):
+    """(P_{k+1|k}, K_{k+1}, P_{k+1|k+1}) from P_{k|k} (Eqs. 19, 16, 20), reused when P repeats bit for bit."""
+    key = P.tobytes()
+    memo = model._covariance_memo
+    result = memo.get(key)
+    if result is None:
+        P_prior = _prior_covariance(P, model.A_d, model.Q, model.alpha)
+        gain, P_post, _ = update_covariance(P_prior, model.C_d, model.R)
+        for array in (P_prior, gain, P_post):
+            array.setflags(write=False)           # shared by every step that reuses them
+        if len(memo) >= COVARIANCE_MEMO_SIZE:
+            del memo[next(iter(memo))]            # the oldest
+        result = memo[key] = (P_prior, gain, P_post)
+    return result
+
+
+def _predict(model, state, u):
+    P_prior, gain, P = _covariance_step(model, state.P)
+    return _prior_state(state.x, model.A_d, model.B_d, u), P_prior, gain, P
+
+
 def filter_predict(model, state, u_prev):
     """Everything of :func:`filter_step` that does not need y_k: ``(x_{k|k-1}, P_{k|k-1}, gain, P_{k|k})``
-    from x_{k-1|k-1}, P_{k-1|k-1} and u_{k-1} (prediction, Eqs. 14/19, and the covariance update, 16/20)."""
-    x_prior, P_prior = predict(state.x, state.P, model.A_d, model.B_d, _checked_input(model, u_prev), model.Q,
-                               model.alpha)
-    gain, P, _ = update_covariance(P_prior, model.C_d, model.R)
-    return x_prior, P_prior, gain, P
+    from x_{k-1|k-1}, P_{k-1|k-1} and u_{k-1} (prediction, Eqs. 14/19, and the covariance update, 16/20).
+    The covariances are read-only (a model shares them between the steps that reach the same P)."""
+    return _predict(model, state, _checked_input(model, u_prev))
+
+
+def filter_prior(model, state, u_prev):
+    """The prediction alone, ``(x_{k|k-1}, P_{k|k-1})`` (Eqs. 14, 19), for an update of another kind (gating.py)."""
+    u = _checked_input(model, u_prev)
+    return (_prior_state(state.x, model.A_d, model.B_d, u),
+            _prior_covariance(state.P, model.A_d, model.Q, model.alpha))
 
 
 def _update(model, state, prior, y):
@@ -292,14 +390,16 @@ class FadingKalmanFilter:
         When :meth:`predict` already ran on this state with the same u_{k-1} (bit for bit), its
         prediction is used: the same operations on the same numbers, done earlier.
         """
-        key = np.asarray(u_prev, dtype=float).tobytes()
+        model, state = self.model, self._state
+        y = _checked_measurement(model, y_k)
         prior = self._prior
-        if prior is not None and prior[0] is self._state and prior[1] == key:
-            self._state = filter_update(self.model, self._state, prior[2], y_k)
+        if prior is not None and prior[0] is state and prior[1] == _vector(u_prev).tobytes():
+            prior = prior[2]                      # u_prev was checked by predict()
         else:
-            self._state = filter_step(self.model, self._state, y_k, u_prev)
+            prior = _predict(model, state, _checked_input(model, u_prev))
+        self._state = _update(model, state, prior, y)
         self._prior = None
-        return self.estimate
+        return model.x_op + self._state.x[:model.estimate_size]      # absolute_estimate
 
     def replace_state(self, state):
         """Continue from ``state`` (a :class:`FilterState` made by a robust update, panto_estimator.gating)."""
@@ -311,8 +411,8 @@ class FadingKalmanFilter:
 
         ``step(y_k, u_prev)`` with the same ``u_prev`` is then two products and two sums (Eq. 17).
         """
-        self._prior = (self._state, np.asarray(u_prev, dtype=float).tobytes(),
-                       filter_predict(self.model, self._state, u_prev))
+        u = _checked_input(self.model, u_prev)
+        self._prior = (self._state, u.tobytes(), _predict(self.model, self._state, u))
 
     @property
     def state(self):

@@ -82,6 +82,29 @@ def test_class_and_pure_functions_agree(dsa380):
     assert np.array_equal(kf.x, model.x0) and np.array_equal(kf.P, model.P0)
 
 
+def test_covariance_reuse_is_exact(dsa380):
+    """The class reuses a covariance step when P_{k|k} repeats bit for bit (the recursion ends in a short
+    cycle, module notes); over 5000 steps it must equal the plain functions, which never reuse."""
+    model = pantograph_filter_model(dsa380, DT, 2750.0, uplift_force_N=127.0)
+    rng = np.random.default_rng(11)
+    kf = FadingKalmanFilter(model)
+    x, P = model.x0, model.P0
+    reused = 0
+    previous_P = []
+    for k in range(5000):
+        y = model.y_op + 0.01 * rng.standard_normal(3)
+        u = [float(20.0 * rng.normal())]
+        kf.step(y, u)
+        x_prior, P_prior = predict(x, P, model.A_d, model.B_d, u, model.Q, model.alpha)
+        x, P, _, _, _ = update(x_prior, P_prior, y - model.y_op, model.C_d, model.R)
+        assert np.array_equal(kf.state.x, x) and np.array_equal(kf.state.P, P), k
+        reused += any(kf.state.P is earlier for earlier in previous_P)
+        previous_P = [kf.state.P] + previous_P[:63]
+    # this model's P repeats from step 2921 with period 34 (measured): reused on the last ~2000 steps
+    assert reused >= 1000
+    assert not kf.state.P.flags.writeable          # a shared result cannot be changed in place
+
+
 def test_predict_ahead_gives_the_same_numbers(dsa380):
     """predict(u) before y arrives (the estimator node) then step(y, u): bit for bit the plain step;
     a prediction with another u, or made before the last update, is not used."""
