@@ -81,11 +81,14 @@ class StateFeedbackActuation:
 
     def unsaturated_force(self, state, x_hat):
         """K (x_hat - x_op) in N before saturation."""
-        return self._force(np.asarray(state.operating_point_m), self._check_state(x_hat))
+        return self._force(state.operating_point_m, self._check_state(x_hat))
 
-    def _force(self, operating_point, x_hat):
-        deviation = x_hat.copy()
-        deviation[0::2] -= operating_point
+    def _force(self, operating_point, values):
+        # x_hat - x_op on the displacements, entry by entry in Python floats (the same IEEE differences
+        # as numpy's), then one BLAS dot product with K (the sum in the order np.dot has always used)
+        deviation = list(values)
+        for i, point in enumerate(operating_point):
+            deviation[2 * i] -= point
         return float(np.dot(self._gains, deviation))
 
     def _blend(self, dt):
@@ -98,19 +101,24 @@ class StateFeedbackActuation:
 
     def step(self, state, x_hat, dt):
         """Return (u, new_state): u from x_op_k (strictly causal low-pass), then x_op_{k+1}."""
-        blend = self._blend(dt)
-        x_hat = self._check_state(x_hat)
-        previous = np.asarray(state.operating_point_m)
-        raw = self._force(previous, x_hat)
+        blend = self._blend_for.get(dt)
+        if blend is None:
+            blend = self._blend(dt)
+        values = self._check_state(x_hat)
+        previous = state.operating_point_m
+        raw = self._force(previous, values)
         u = min(max(raw, -self.u_max_N), self.u_max_N)                    # |u| <= u_max (Eq. 8, z2)
-        updated = previous + blend * (x_hat[0::2] - previous)
-        return u, WashoutState(operating_point_m=tuple(float(v) for v in updated))
+        # x_op_{k+1} = x_op_k + blend (x_k - x_op_k) per displacement (Python floats: a handful of scalars)
+        updated = tuple(point + blend * (x - point) for point, x in zip(previous, values[0::2]))
+        return u, WashoutState(operating_point_m=updated)
 
     def _check_state(self, x_hat):
-        x_hat = np.asarray(x_hat, dtype=float).ravel()
-        if x_hat.size != len(self.K) or not np.isfinite(x_hat).all():
-            raise PantoInputError(f'actuation: x_hat needs {len(self.K)} finite entries, got {x_hat.size}')
-        return x_hat
+        """x_hat as a list of floats: it comes from the estimator, in the graph from a message (checked here)."""
+        array = np.asarray(x_hat, dtype=float)
+        values = (array if array.ndim == 1 else array.ravel()).tolist()
+        if len(values) != len(self.K) or not all(map(math.isfinite, values)):
+            raise PantoInputError(f'actuation: x_hat needs {len(self.K)} finite entries, got {len(values)}')
+        return values
 
 
 def derive_thresholds(u_history):
@@ -153,5 +161,7 @@ class ThresholdActuation:
 
     def apply(self, u):
         """u* for a force or an array of forces (stateless)."""
+        if isinstance(u, float):                  # one force per control instant: no array round trip
+            return self.u_h if u > self.u_s else self.u_l
         values = np.where(np.asarray(u, dtype=float) > self.u_s, self.u_h, self.u_l)
         return float(values) if np.ndim(u) == 0 else values

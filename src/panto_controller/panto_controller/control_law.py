@@ -127,16 +127,20 @@ class ControlLaw:
         """Return (u_k in N, the next state) for the estimate x_hat_k = [x1, x1', ..., xn, xn']."""
         washout = state.washout if state.washout is not None else self.feedback.initial_state(estimate)
         force, washout = self.feedback.step(washout, estimate, self.dt)
-        return self.process(state._replace(washout=washout), force)
+        return self._process(washout, state, force)
 
     def process(self, state, force):
         """Steps 2-3 on a saturated feedback force: the force washout, saturation and Eq. (25)."""
+        return self._process(state.washout, state, force)
+
+    def _process(self, washout, state, force):
         # Force washout (strictly causal, exact ZOH low-pass of u): zero-mean u keeps the mean force F_l.
-        corrected = force - state.force_bias_N
-        force_bias = state.force_bias_N + self._force_blend * (force - state.force_bias_N)
+        bias = state.force_bias_N
+        corrected = force - bias
+        force_bias = bias + self._force_blend * (force - bias)
         force = min(max(corrected, -self.u_max_N), self.u_max_N)
         if self.threshold is None:
-            return force, ControlLawState(state.washout, force_bias, None)
+            return force, ControlLawState(washout, force_bias, None)
         decision = force if state.decision_N is None else state.decision_N + self._decision_blend * (
             force - state.decision_N)
-        return self.threshold.apply(decision), ControlLawState(state.washout, force_bias, decision)
+        return self.threshold.apply(decision), ControlLawState(washout, force_bias, decision)

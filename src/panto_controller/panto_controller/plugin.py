@@ -165,6 +165,8 @@ def load_controller_class(spec, entry_points=None):
 
 def _as_force(value):
     """u as a float, or None when it is not a finite real scalar (a bool, a vector, NaN, inf)."""
+    if type(value) is float:              # what the built-in controllers return: the one check it needs
+        return value if math.isfinite(value) else None
     if isinstance(value, bool) or isinstance(value, np.bool_):
         return None
     if isinstance(value, np.ndarray):

@@ -60,7 +60,8 @@ class Supervisor:
 
     def _trigger(self, estimate, force, u_max):
         s = self.settings
-        positions, velocities = estimate[0::2], estimate[1::2]
+        values = estimate.tolist() if hasattr(estimate, 'tolist') else list(estimate)     # floats: cheap abs/max
+        positions, velocities = values[0::2], values[1::2]
         if max(abs(v) for v in positions) > s.supervisor_displacement_bound:
             return f'|x_hat| above {s.supervisor_displacement_bound:g} m'
         if max(abs(v) for v in velocities) > s.supervisor_velocity_bound:
