@@ -13,6 +13,7 @@ given, and the generator's state is the only thing that advances.
 parameters and the offline loop's); :class:`SensorStage` is what both run at a control instant.
 """
 import dataclasses
+import math
 
 import numpy as np
 
@@ -49,6 +50,9 @@ class DisplacementSensors:
         stds = [require_range(f'sensors.noise_std_m[{i}]', value, 0.0, 1.0, unit='m') for i, value in enumerate(values)]
         self._scalar = np.ndim(noise_std_m) == 0
         self._noise_std_m = np.array(stds)
+        # one sigma for every channel (the usual case): the noise is rng.normal(0, sigma, n), the same
+        # draws as sigma * rng.standard_normal(n) in one call (Generator.normal is 0 + sigma * z per sample)
+        self._uniform_std = stds[0] if all(std == stds[0] for std in stds) else None
         self._rng = rng
         self._std_by_count = {}          # channel count -> the sigma of each channel (measure's hot path)
         self._prepared = None            # the noise of the next measure(), drawn ahead by prepare()
@@ -77,11 +81,11 @@ class DisplacementSensors:
         if true.ndim != 1 or true.size == 0:
             raise PantoInputError(
                 f'sensors.measure: true_displacements_m must be a 1-D array of mass displacements, got shape {true.shape}')
-        if not np.isfinite(true).all():
+        if not all(map(math.isfinite, true.tolist())):      # a few floats: cheaper than np.isfinite(...).all()
             raise PantoInputError('sensors.measure: true_displacements_m must be finite numbers')
         noise = self._prepared
         if noise is None:
-            noise = self._std(true.size) * self._rng.standard_normal(true.size)
+            noise = self._noise(true.size)
         elif noise.size != true.size:
             raise PantoInputError(f'sensors.measure: {true.size} displacements given, the prepared noise has '
                                   f'{noise.size} channels')
@@ -94,8 +98,13 @@ class DisplacementSensors:
         The generator yields the same numbers in the same order, so the measurements are unchanged.
         """
         if self._prepared is None:
-            count = self._channel_count(channel_count)
-            self._prepared = self._std(count) * self._rng.standard_normal(count)
+            self._prepared = self._noise(self._channel_count(channel_count))
+
+    def _noise(self, count):
+        """v ~ N(0, diag(sigma^2)) for ``count`` channels: one draw per channel, in channel order."""
+        if self._uniform_std is not None and (self._scalar or count == self._noise_std_m.size):
+            return self._rng.normal(0.0, self._uniform_std, count)
+        return self._std(count) * self._rng.standard_normal(count)
 
     def _std(self, count):
         std = self._std_by_count.get(count)
