@@ -20,10 +20,12 @@ The README's main job (config/sil.yaml's blocks merged, the scenario the SIL gra
 The replay must give the run's own commands bit for bit (checked: a replay that differs is
 reported and the script exits 1), so the timed code is the code of the run.
 
-    .venv/bin/python bench/stages.py [--distance 300] [--repeat 3] [--json]
+    .venv/bin/python bench/stages.py [--distance 300] [--repeat 3] [--clock cpu|wall] [--json]
 
 --repeat N replays every stage N times (fresh stages each time) and reports the minimum: on a
-shared machine single passes vary by 10-30 %.
+shared machine single passes vary by 10-30 %. --clock cpu (the default) times with this thread's
+CPU time (time.thread_time: what the stage costs, not counting the time other processes of a busy
+machine hold the core; 0.25 us per reading, in the ``timer`` column); wall uses time.perf_counter.
 """
 import argparse
 import json
@@ -41,6 +43,8 @@ from panto_sim.workbench import Scenario, run
 from panto_sim.workbench.loop import build_actuator, build_loop
 
 REPO = pathlib.Path(__file__).resolve().parents[1]
+CLOCKS = {'cpu': time.thread_time, 'wall': time.perf_counter}
+clock = time.thread_time
 
 
 def main_job_scenario(distance_m):
@@ -68,8 +72,6 @@ class _Timed:
             setattr(self, name, self._timed(getattr(inner, name)))
 
     def _timed(self, function):
-        clock = time.perf_counter
-
         def call(*args):
             start = clock()
             value = function(*args)
@@ -89,9 +91,9 @@ class _TimedEstimator(_Timed):
 
     @property
     def contact_force_estimate_N(self):
-        start = time.perf_counter()
+        start = clock()
         value = self._inner.contact_force_estimate_N
-        self.seconds += time.perf_counter() - start
+        self.seconds += clock() - start
         return value
 
 
@@ -131,7 +133,7 @@ def _time_sensors(result, control_steps, node):
     out = [None] * len(inputs)
     if node:
         sensors.prepare()
-    start = time.perf_counter()
+    start = clock()
     if node:
         for i, x in enumerate(inputs):
             out[i] = sensors.measure(x)
@@ -139,7 +141,7 @@ def _time_sensors(result, control_steps, node):
     else:
         for i, x in enumerate(inputs):
             out[i] = sensors.measure(x)
-    elapsed = time.perf_counter() - start
+    elapsed = clock() - start
     return elapsed, np.array(out)
 
 
@@ -150,7 +152,7 @@ def _time_estimator(result, control_steps, measurements, node):
     inputs = [(measurements[i], float(held[i])) for i in range(len(control_steps))]
     out = [None] * len(inputs)
     forces = [0.0] * len(inputs)
-    start = time.perf_counter()
+    start = clock()
     if node:
         for i, (y, u) in enumerate(inputs):
             estimator.prepare(u)
@@ -160,7 +162,7 @@ def _time_estimator(result, control_steps, measurements, node):
         for i, (y, u) in enumerate(inputs):
             out[i] = estimator.step(y, u)
             forces[i] = estimator.contact_force_estimate_N
-    elapsed = time.perf_counter() - start
+    elapsed = clock() - start
     return elapsed, np.array(out), np.array(forces)
 
 
@@ -175,10 +177,10 @@ def _time_controller(result, loop_template, control_steps, estimates, measuremen
     inputs = [(int(k) * dt_ns, estimates[i], measurements[i] if uses else None, float(contact_forces[i]),
                int(k) // period) for i, k in enumerate(control_steps)]
     out = [0.0] * len(inputs)
-    start = time.perf_counter()
+    start = clock()
     for i, (t_ns, x_hat, y, force, step) in enumerate(inputs):
         out[i] = host.command(observation(t_ns, start_m, speed, x_hat, y, force, step))
-    elapsed = time.perf_counter() - start
+    elapsed = clock() - start
     return elapsed, np.array(out)
 
 
@@ -186,8 +188,12 @@ def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--distance', type=float, default=300.0, help='distance of the main job in m')
     parser.add_argument('--repeat', type=int, default=3, help='replays per stage; the minimum is reported')
+    parser.add_argument('--clock', choices=sorted(CLOCKS), default='cpu',
+                        help='cpu: this thread\'s CPU time (default); wall: perf_counter')
     parser.add_argument('--json', action='store_true')
     args = parser.parse_args()
+    global clock
+    clock = CLOCKS[args.clock]
     result = run(main_job_scenario(args.distance))
     series = result.series
     template = _fresh_loop(result)
@@ -217,11 +223,11 @@ def main():
     for mode in rows:
         rows[mode]['total'] = sum(rows[mode].values())
     if args.json:
-        print(json.dumps({'control_steps': n, 'in_loop_us_per_step': in_loop, 'replay_us_per_step': rows,
+        print(json.dumps({'control_steps': n, 'clock': args.clock, 'in_loop_us_per_step': in_loop, 'replay_us_per_step': rows,
                           'replay_matches_run': not mismatches}))
     else:
         print(f'main job, {args.distance:g} m: {n} control steps; closed loop (plant + stages + recording) '
-              f'{in_loop["closed_loop"]:.1f} us/step; minimum of {max(1, args.repeat)} passes')
+              f'{in_loop["closed_loop"]:.1f} us/step (wall); {args.clock} time, minimum of {max(1, args.repeat)} passes')
         print(f'{"us/step":>16} {"sensors":>9} {"estimator":>10} {"controller":>11} {"glue":>6} {"total":>8}')
         print(f'{"in loop":>16} {in_loop["sensors"]:9.1f} {in_loop["estimator"]:10.1f} '
               f'{in_loop["controller"]:11.1f} {in_loop["glue"]:6.1f} {in_loop["total"]:8.1f}'
