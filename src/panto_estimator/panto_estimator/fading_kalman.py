@@ -112,14 +112,14 @@ def _prior_covariance(P, A_d, Q, alpha):
 
 
 @functools.lru_cache(maxsize=16)
-def _identity(size):
+def cached_identity(size):
     """I of the Joseph form, made once per size (read-only: it is shared)."""
     identity = np.eye(size)
     identity.setflags(write=False)
     return identity
 
 
-def _solve(S, rhs):
+def solve_dgesv(S, rhs):
     """S^{-1} rhs by LU with partial pivoting: LAPACK dgesv, the routine np.linalg.solve calls (same numbers).
 
     Returned C-ordered, as np.linalg.solve returns it: the products with K = solution^T then take the
@@ -143,8 +143,8 @@ def update_covariance(P_prior, C_d, R):
     CP = np.dot(C_d, P_prior)                       # C_d P_{k+1|k}, once: it is in S and in the gain
     S = np.dot(CP, C_d.T)
     S += R                                          # S = C_d P_{k+1|k} C_d^T + R_k                    (Eq. 16)
-    gain = _solve(S, CP).T                          # K_{k+1} = P_{k+1|k} C_d^T S^{-1}  (S, P symmetric) (Eq. 16)
-    I_KC = _identity(P_prior.shape[0]) - np.dot(gain, C_d)    # I - K_{k+1} C_d
+    gain = solve_dgesv(S, CP).T                     # K_{k+1} = P_{k+1|k} C_d^T S^{-1}  (S, P symmetric) (Eq. 16)
+    I_KC = cached_identity(P_prior.shape[0]) - np.dot(gain, C_d)    # I - K_{k+1} C_d
     P = np.dot(np.dot(I_KC, P_prior), I_KC.T)
     P += np.dot(np.dot(gain, R), gain.T)            # P_{k+1|k+1} = (I-KC) P (I-KC)^T + K R K^T      (Eq. 20)
     P = P + P.T

@@ -19,6 +19,8 @@ import dataclasses
 
 import numpy as np
 
+from panto_estimator.fading_kalman import cached_identity, solve_dgesv
+
 #: 99.9 % quantile of chi2(1): scipy.stats.chi2.ppf(0.999, 1) = 10.8276
 DEFAULT_GATE_THRESHOLD = 10.83
 
@@ -39,24 +41,32 @@ def robust_update(x_prior, P_prior, y, C_d, R, y_op, gate_threshold=None):
     y = np.asarray(y, dtype=float)
     present = np.isfinite(y)
     missing = int(np.count_nonzero(~present))
-    innovation = np.where(present, y, 0.0) - y_op - C_d @ x_prior
-    S_diag = np.einsum('ij,jk,ik->i', C_d, P_prior, C_d) + np.diag(R)
-    accepted = present.copy()
+    innovation = np.where(present, y, 0.0) - y_op - np.dot(C_d, x_prior)
+    accepted = present
     gated = 0
     if gate_threshold is not None:
+        S_diag = np.einsum('ij,jk,ik->i', C_d, P_prior, C_d) + np.diag(R)      # the gate's S_ii only
         normalised = innovation ** 2 / S_diag
         reject = present & (normalised > gate_threshold)
         gated = int(np.count_nonzero(reject))
-        accepted &= ~reject
-    if not accepted.any():
+        accepted = present & ~reject
+    if gated + missing == y.size:
         return RobustUpdate(x=x_prior.copy(), P=P_prior.copy(), gated=gated, missing=missing, nis=0.0)
-    C = C_d[accepted]
-    R_a = R[np.ix_(accepted, accepted)]
-    e = innovation[accepted]
-    S = C @ P_prior @ C.T + R_a                               # Eq. (16) on the accepted channels
-    gain = np.linalg.solve(S, C @ P_prior).T                  # K = P C^T S^-1                       (Eq. 16)
-    I_KC = np.eye(P_prior.shape[0]) - gain @ C
-    P = I_KC @ P_prior @ I_KC.T + gain @ R_a @ gain.T         # Joseph form                          (Eq. 20)
-    P = 0.5 * (P + P.T)
-    x = x_prior + gain @ e                                    #                                      (Eq. 17)
-    return RobustUpdate(x=x, P=P, gated=gated, missing=missing, nis=float(e @ np.linalg.solve(S, e)))
+    if gated + missing == 0:                                  # every channel: the same arrays, no selection
+        C, R_a, e = C_d, R, innovation
+    else:
+        C = C_d[accepted]
+        R_a = R[np.ix_(accepted, accepted)]
+        e = innovation[accepted]
+    # the products, the solve (LAPACK dgesv) and I as in fading_kalman.update_covariance: the same numbers
+    CP = np.dot(C, P_prior)
+    S = np.dot(CP, C.T)
+    S += R_a                                                  # Eq. (16) on the accepted channels
+    gain = solve_dgesv(S, CP).T                               # K = P C^T S^-1                       (Eq. 16)
+    I_KC = cached_identity(P_prior.shape[0]) - np.dot(gain, C)
+    P = np.dot(np.dot(I_KC, P_prior), I_KC.T)
+    P += np.dot(np.dot(gain, R_a), gain.T)                    # Joseph form                          (Eq. 20)
+    P = P + P.T
+    P *= 0.5
+    x = x_prior + np.dot(gain, e)                             #                                      (Eq. 17)
+    return RobustUpdate(x=x, P=P, gated=gated, missing=missing, nis=float(np.dot(e, solve_dgesv(S, e))))
