@@ -13,9 +13,14 @@ The README's main job (config/sil.yaml's blocks merged, the scenario the SIL gra
 * ``offline``: what :class:`panto_sim.workbench.loop.ClosedLoop` calls at a control step
   (sensors ``measure``; estimator ``step`` + ``contact_force_estimate_N``; ``observation`` +
   ``host.command``);
-* ``node``: what the ROS nodes' callbacks call (sensor_node: ``measure`` then ``prepare`` of the
-  next noise; estimator_node: ``prepare(u_{k-1})`` while the plant steps, then ``step`` +
-  ``contact_force_estimate_N``; controller_node as offline).
+* ``node``: the pure parts of the ROS nodes' callbacks, in lock-step order (sensor_node: ``measure``
+  then ``prepare`` of the next noise; estimator_node: u_{k-1} into its ``InputPairing`` and
+  ``prepare(u_{k-1})`` while the plant steps, then y_k into the pairing, ``ready()``, ``step``,
+  ``robustness_counts`` and ``contact_force_estimate_N``; controller_node: its ``StaleWatchdog``
+  around ``observation`` + ``host.command``). Decoding and publishing are not in it.
+* ``node, precomputed``: as ``node``, after ``PantographEstimator.precompute_covariances`` at
+  start-up (the covariance and gain sequence computed before the loop; not called by the nodes
+  today: the row shows what it would give).
 
 The replay must give the run's own commands bit for bit (checked: a replay that differs is
 reported and the script exits 1), so the timed code is the code of the run.
@@ -37,6 +42,8 @@ import numpy as np
 import yaml
 
 from panto_controller.plugin import observation
+from panto_controller.watchdog import StaleWatchdog
+from panto_estimator.input_pairing import InputPairing
 from panto_sim.lockstep import last_step
 from panto_sim.offline import simulate
 from panto_sim.workbench import Scenario, run
@@ -145,19 +152,31 @@ def _time_sensors(result, control_steps, node):
     return elapsed, np.array(out)
 
 
-def _time_estimator(result, control_steps, measurements, node):
+def _time_estimator(result, loop_template, control_steps, measurements, node, precomputed=False):
     loop = _fresh_loop(result)
     estimator = loop.estimator
+    if precomputed:
+        estimator.precompute_covariances(len(control_steps))
     held = np.concatenate([[0.0], result.series.commanded_force_N[control_steps][:-1]])
     inputs = [(measurements[i], float(held[i])) for i in range(len(control_steps))]
     out = [None] * len(inputs)
     forces = [0.0] * len(inputs)
+    control_dt_ns = loop_template.dt_ns * loop_template.period
+    pairing = InputPairing(control_dt_ns, 1.0)
     start = clock()
     if node:
         for i, (y, u) in enumerate(inputs):
-            estimator.prepare(u)
-            out[i] = estimator.step(y, u)
-            forces[i] = estimator.contact_force_estimate_N
+            t_ns = i * control_dt_ns
+            if i:                                 # u_{k-1} came first (lock-step): buffered, predicted ahead
+                pairing.add_command(t_ns - control_dt_ns, u)
+                pairing.ready()
+                if pairing.is_next_previous_force(t_ns - control_dt_ns):
+                    estimator.prepare(u)
+            pairing.add_measurement(t_ns, y)
+            for paired in pairing.ready():
+                out[i] = estimator.step(paired.measurement, paired.previous_force_N)
+                estimator.robustness_counts()
+                forces[i] = estimator.contact_force_estimate_N
     else:
         for i, (y, u) in enumerate(inputs):
             out[i] = estimator.step(y, u)
@@ -166,7 +185,7 @@ def _time_estimator(result, control_steps, measurements, node):
     return elapsed, np.array(out), np.array(forces)
 
 
-def _time_controller(result, loop_template, control_steps, estimates, measurements, contact_forces):
+def _time_controller(result, loop_template, control_steps, estimates, measurements, contact_forces, node):
     loop = _fresh_loop(result)
     host = loop.host
     if host is None:
@@ -177,9 +196,16 @@ def _time_controller(result, loop_template, control_steps, estimates, measuremen
     inputs = [(int(k) * dt_ns, estimates[i], measurements[i] if uses else None, float(contact_forces[i]),
                int(k) // period) for i, k in enumerate(control_steps)]
     out = [0.0] * len(inputs)
+    watchdog = StaleWatchdog(dt_ns * period, 5)
     start = clock()
-    for i, (t_ns, x_hat, y, force, step) in enumerate(inputs):
-        out[i] = host.command(observation(t_ns, start_m, speed, x_hat, y, force, step))
+    if node:
+        for i, (t_ns, x_hat, y, force, step) in enumerate(inputs):
+            watchdog.accept_estimate(t_ns)
+            out[i] = host.command(observation(t_ns, start_m, speed, x_hat, y, force, step))
+            watchdog.answered(t_ns)
+    else:
+        for i, (t_ns, x_hat, y, force, step) in enumerate(inputs):
+            out[i] = host.command(observation(t_ns, start_m, speed, x_hat, y, force, step))
     elapsed = clock() - start
     return elapsed, np.array(out)
 
@@ -199,6 +225,9 @@ def main():
     template = _fresh_loop(result)
     control_steps = np.arange(0, series.steps + 1, template.period)
     n = len(control_steps)
+    modes = ['offline', 'node']
+    if hasattr(template.estimator, 'precompute_covariances'):
+        modes.append('node, precomputed')
     best = {}
     mismatches = []
     in_loop = None
@@ -207,10 +236,12 @@ def main():
         if not same:
             mismatches.append('in loop')
         in_loop = row if in_loop is None else {key: min(value, row[key]) for key, value in in_loop.items()}
-        for mode in ('offline', 'node'):
-            t_sensors, y = _time_sensors(result, control_steps, mode == 'node')
-            t_estimator, x_hat, forces = _time_estimator(result, control_steps, y, mode == 'node')
-            t_controller, u = _time_controller(result, template, control_steps, x_hat, y, forces)
+        for mode in modes:
+            node = mode != 'offline'
+            t_sensors, y = _time_sensors(result, control_steps, node)
+            t_estimator, x_hat, forces = _time_estimator(result, template, control_steps, y, node,
+                                                         precomputed=mode == 'node, precomputed')
+            t_controller, u = _time_controller(result, template, control_steps, x_hat, y, forces, node)
             if not (np.array_equal(y, series.measured_displacement_m[control_steps])
                     and np.array_equal(x_hat, series.estimated_state[control_steps])
                     and (template.host is None or np.array_equal(u, series.commanded_force_N[control_steps]))):
@@ -219,21 +250,24 @@ def main():
                 key = (mode, stage)
                 best[key] = min(best.get(key, float('inf')), seconds / n * 1e6)
     rows = {mode: {stage: best[(mode, stage)] for stage in ('sensors', 'estimator', 'controller')}
-            for mode in ('offline', 'node')}
+            for mode in modes}
     for mode in rows:
         rows[mode]['total'] = sum(rows[mode].values())
     if args.json:
-        print(json.dumps({'control_steps': n, 'clock': args.clock, 'in_loop_us_per_step': in_loop, 'replay_us_per_step': rows,
+        print(json.dumps({'control_steps': n, 'clock': args.clock, 'in_loop_us_per_step': in_loop,
+                          'replay_us_per_step': rows,
                           'replay_matches_run': not mismatches}))
     else:
         print(f'main job, {args.distance:g} m: {n} control steps; closed loop (plant + stages + recording) '
-              f'{in_loop["closed_loop"]:.1f} us/step (wall); {args.clock} time, minimum of {max(1, args.repeat)} passes')
-        print(f'{"us/step":>16} {"sensors":>9} {"estimator":>10} {"controller":>11} {"glue":>6} {"total":>8}')
-        print(f'{"in loop":>16} {in_loop["sensors"]:9.1f} {in_loop["estimator"]:10.1f} '
+              f'{in_loop["closed_loop"]:.1f} us/step (wall); {args.clock} time, '
+              f'minimum of {max(1, args.repeat)} passes')
+        print(f'{"us/step":>18} {"sensors":>9} {"estimator":>10} {"controller":>11} {"glue":>6} {"total":>8}')
+        print(f'{"in loop":>18} {in_loop["sensors"]:9.1f} {in_loop["estimator"]:10.1f} '
               f'{in_loop["controller"]:11.1f} {in_loop["glue"]:6.1f} {in_loop["total"]:8.1f}'
               f'   (timer {in_loop["timer"]:.2f} us per timed call)')
+        print('replay:')
         for mode, row in rows.items():
-            print(f'{"replay " + mode:>16} {row["sensors"]:9.1f} {row["estimator"]:10.1f} {row["controller"]:11.1f} '
+            print(f'{mode:>18} {row["sensors"]:9.1f} {row["estimator"]:10.1f} {row["controller"]:11.1f} '
                   f'{"":>6} {row["total"]:8.1f}')
     if mismatches:
         print(f'stages.py: the replay differs from the run ({", ".join(sorted(set(mismatches)))}): the timed code '

@@ -249,6 +249,7 @@ class FadingKalmanModel:
         object.__setattr__(self, '_input_shape', (B_d.shape[1],))
         object.__setattr__(self, '_measurement_shape', (p,))
         object.__setattr__(self, '_covariance_memo', {})
+        object.__setattr__(self, '_covariance_schedule', {})    # filled by precompute_covariances, never evicted
 
     @property
     def state_size(self):
@@ -310,17 +311,48 @@ COVARIANCE_MEMO_SIZE = 64
 def _covariance_step(model, P):
     """(P_{k+1|k}, K_{k+1}, P_{k+1|k+1}) from P_{k|k} (Eqs. 19, 16, 20), reused when P repeats bit for bit."""
     key = P.tobytes()
+    result = model._covariance_schedule.get(key)
+    if result is not None:
+        return result
     memo = model._covariance_memo
     result = memo.get(key)
     if result is None:
-        P_prior = _prior_covariance(P, model.A_d, model.Q, model.alpha)
-        gain, P_post, _ = update_covariance(P_prior, model.C_d, model.R)
-        for array in (P_prior, gain, P_post):
-            array.setflags(write=False)           # shared by every step that reuses them
+        result = _covariance_results(model, P)
         if len(memo) >= COVARIANCE_MEMO_SIZE:
             del memo[next(iter(memo))]            # the oldest
-        result = memo[key] = (P_prior, gain, P_post)
+        memo[key] = result
     return result
+
+
+def _covariance_results(model, P):
+    P_prior = _prior_covariance(P, model.A_d, model.Q, model.alpha)
+    gain, P_post, _ = update_covariance(P_prior, model.C_d, model.R)
+    for array in (P_prior, gain, P_post):
+        array.setflags(write=False)               # shared by every step that reuses them
+    return P_prior, gain, P_post
+
+
+def precompute_covariances(model, max_steps):
+    """Run the covariance recursion from P0 now, up to ``max_steps`` steps or until P repeats; returns the steps kept.
+
+    The gain sequence of a time-invariant Kalman filter does not depend on the measurements
+    (Eqs. 19, 16, 20 use A_d, C_d, Q, R, alpha and P only), so it can be computed before the run,
+    off the control loop: every step of a filter of ``model`` that starts from P0 and takes the
+    plain update then finds its P_{k+1|k}, K_{k+1}, P_{k+1|k+1} here, the same numbers (the same
+    function made them). A robust update (gating.py) leaves the schedule; the steps after it are
+    computed as usual. About 2 kB per step kept (the default DSA380 model repeats after 3495 steps:
+    7 MB, 0.1-0.25 s on this 2-core machine; measured).
+    """
+    steps = int(require_range('precompute_covariances.max_steps', max_steps, 0, 1e6))
+    schedule = model._covariance_schedule
+    P = model.P0
+    for _ in range(steps):
+        key = P.tobytes()
+        if key in schedule:
+            break                                  # P repeats: the rest of the recursion is a cycle already kept
+        result = schedule[key] = _covariance_results(model, P)
+        P = result[2]
+    return len(schedule)
 
 
 def _predict(model, state, u):

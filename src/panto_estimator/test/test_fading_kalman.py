@@ -5,9 +5,10 @@ import pytest
 import scipy.linalg
 import scipy.stats
 
-from panto_estimator.fading_kalman import (FadingKalmanFilter, FadingKalmanModel, discretize, filter_step,
-                                           initial_state, pantograph_filter_model, predict,
+from panto_estimator.fading_kalman import (FadingKalmanFilter, FadingKalmanModel, FilterState, discretize, filter_step,
+                                           initial_state, pantograph_filter_model, precompute_covariances, predict,
                                            static_operating_point, update)
+from panto_estimator.gating import robust_update
 from panto_msgs_py.errors import PantoInputError
 from panto_msgs_py.pantograph import load_pantograph
 
@@ -103,6 +104,34 @@ def test_covariance_reuse_is_exact(dsa380):
     # this model's P repeats from step 2921 with period 34 (measured): reused on the last ~2000 steps
     assert reused >= 1000
     assert not kf.state.P.flags.writeable          # a shared result cannot be changed in place
+
+
+def test_precomputed_covariances_give_the_same_numbers(dsa380):
+    """The covariance sequence computed before the run (until P repeats) is used by every plain step,
+    and a robust update in between (which leaves the sequence) changes nothing but what it must."""
+    model = pantograph_filter_model(dsa380, DT, 2750.0, uplift_force_N=127.0)
+    kept = precompute_covariances(model, 10000)
+    assert 2000 <= kept < 10000                   # this model's P repeats after ~2950 steps (measured)
+    assert precompute_covariances(model, 10000) == kept          # nothing new the second time
+    rng = np.random.default_rng(13)
+    kf = FadingKalmanFilter(model)
+    x, P = model.x0, model.P0
+    from_schedule = 0
+    for k in range(4000):
+        y = model.y_op + 0.01 * rng.standard_normal(3)
+        u = [float(20.0 * rng.normal())]
+        from_schedule += P.tobytes() in model._covariance_schedule
+        x_prior, P_prior = predict(x, P, model.A_d, model.B_d, u, model.Q, model.alpha)
+        if k == 1000:                             # one robust update: channel 1 missing
+            y[1] = np.nan
+            robust = robust_update(x_prior, P_prior, y, model.C_d, model.R, model.y_op)
+            x, P = robust.x, robust.P
+            kf.replace_state(FilterState(x=x.copy(), P=P.copy(), step_count=k + 1))
+            continue
+        x, P, _, _, _ = update(x_prior, P_prior, y - model.y_op, model.C_d, model.R)
+        kf.step(y, u)
+        assert np.array_equal(kf.state.x, x) and np.array_equal(kf.state.P, P), k
+    assert from_schedule >= 1000                  # the first 1000 steps at least came from the schedule
 
 
 def test_predict_ahead_gives_the_same_numbers(dsa380):
