@@ -34,6 +34,10 @@ from panto_msgs_py.scenario_params import check_dt_ns, ScenarioParameters
 from panto_msgs_py.param_schema import param_field
 
 
+# ~2 kB and 50 us of start-up per step: at most 16 MB and 0.4 s for a model whose sequence repeats late
+PRECOMPUTED_COVARIANCE_STEPS = 8000
+
+
 @dataclasses.dataclass(frozen=True)
 class EstimatorParameters(ScenarioParameters, EstimatorSettings, RecordFeedParameters):
     """Parameters of the ``estimator`` node: the scenario, :class:`EstimatorSettings` and the input timeout."""
@@ -62,6 +66,9 @@ class EstimatorNode(Node):
         self.stage = PantographEstimator(p, pantograph, uplift_force_N=pantograph.uplift_force(p.speed),
                                          control_dt_s=p.control_dt_s,
                                          catenary_stiffness_N_per_m=self.catenary_stiffness_N_per_m)
+        # the data-independent covariance/gain sequence (Eqs. 16, 19, 20) before the loop, up to its repeat
+        # (3495 steps for the DSA380): a control step then costs the state update alone, the same numbers
+        self.stage.precompute_covariances(PRECOMPUTED_COVARIANCE_STEPS)
         self.names = topics.joint_names(pantograph.mass_count)
         self.pairing = InputPairing(self.control_dt_ns, p.force_timeout_s)
         self.estimates = 0
