@@ -153,8 +153,10 @@ def load_line(name_or_path):
 
 
 MESH_KINDS = ('full', 'window')
-#: Validated against the full mesh (tests/plant and the closing note of the change that added it).
-WINDOW_MESH_VALID_SPANS = 30
+#: Longest line on which the travelling window meets issue 11's acceptance against the full mesh (sigma(F)
+#: within 0.5 %, every EN 50318 statistic within 1 %, at 280, 320 and 360 km/h; plant.py's docstring and
+#: test_plant_window). From 20 spans on it does not (20 spans, 280 km/h: actual minimum -2.2 %).
+WINDOW_MESH_VALID_SPANS = 18
 
 
 def mesh_warning(scenario):
@@ -162,7 +164,8 @@ def mesh_warning(scenario):
     if scenario.mesh != 'window' or scenario.window_spans >= scenario.spans or scenario.spans <= WINDOW_MESH_VALID_SPANS:
         return None
     return (f'mesh=window is validated against the full mesh up to {WINDOW_MESH_VALID_SPANS} spans (sigma(F) within '
-            f'0.1 %); on 100 spans sigma(F) differs by up to 3 % (the window\'s rear boundary): treat it as experimental')
+            f'0.5 %, EN 50318 statistics within 1 %); on 100 spans sigma(F) differs by up to 3 % and the minima by up to '
+            f'4.5 % (each slide of the window): treat it as experimental')
 
 
 @dataclasses.dataclass(frozen=True)
@@ -180,7 +183,7 @@ class PlantScenario:
     # 'full': the whole line is meshed. 'window': only window_spans spans around the pantograph, the
     # window sliding by whole spans with absorbing ends (plant.py), so a step costs the same on any
     # line length; a window of at least ``spans`` spans is the full mesh. Validated against the full
-    # mesh up to 30 spans (sigma within 0.1 %); on 100 spans sigma differs by up to 3 % (plant.py).
+    # mesh up to WINDOW_MESH_VALID_SPANS (18) spans; on 100 spans sigma differs by up to 3 % (plant.py).
     mesh: str = 'full'
     window_spans: int = 10
 

@@ -7,17 +7,19 @@ from panto_sim.catenary import Catenary
 from panto_sim.metrics import STATISTIC_KEYS, run_figures
 from panto_sim.newmark import CatenaryNewmark, NewmarkCoefficients
 from panto_sim.offline import simulate
-from panto_sim.params import PlantScenario, WireParameters
+from panto_sim.params import WINDOW_MESH_VALID_SPANS, PlantScenario, WireParameters, mesh_warning
 from panto_sim.plant import Plant
 
 
-def test_window_matches_the_full_mesh_on_sigma_and_every_en50318_statistic(beijing_tianjin, dsa380):
-    # 16 spans at 360 km/h (the fastest case, where the precursor wave ahead is strongest): the
-    # default 10-span window slides six times before and through the EN 50318 section (the two
-    # central spans). Acceptance of issue 11: sigma within 0.5 %, every statistic within 1 %.
-    # Measured: within 2e-12 here, as the disturbance of the window's rear end (plant.py) reaches
-    # the pantograph only about 6 spans after the first slide, i.e. after this section.
-    scenario = PlantScenario(speed_kmh=360.0, spans=16)
+@pytest.mark.parametrize('speed_kmh', [280.0, 320.0, 360.0])
+def test_window_matches_the_full_mesh_on_sigma_and_every_en50318_statistic(beijing_tianjin, dsa380, speed_kmh):
+    # On the longest line for which it is declared valid (params.WINDOW_MESH_VALID_SPANS, 18 spans, past
+    # which mesh_warning speaks up) the default 10-span window slides eight times before and through the
+    # EN 50318 section (the two central spans). Tolerances: issue 11's acceptance, sigma within 0.5 %,
+    # every statistic within 1 %. Measured: sigma -0.17 %, worst statistic (stat_min) +0.36 % at
+    # 280 km/h, below 1e-3 % at 320 and 360 km/h; from 20 spans on the 280 km/h case fails (the actual
+    # minimum by -2.2 %: the disturbances of each slide, plant.py's docstring, have reached the section).
+    scenario = PlantScenario(speed_kmh=speed_kmh, spans=WINDOW_MESH_VALID_SPANS)
     full = run_figures(simulate(Plant(beijing_tianjin, dsa380, scenario)))
     windowed_plant = Plant(beijing_tianjin, dsa380, scenario.replace(mesh='window'))
     window = run_figures(simulate(windowed_plant))
@@ -30,6 +32,15 @@ def test_window_matches_the_full_mesh_on_sigma_and_every_en50318_statistic(beiji
             assert window[key] == pytest.approx(full[key], rel=1e-2), key
     # The window is really a different model (else the test above proves nothing): not bit-identical.
     assert window['std_N'] != full['std_N']
+
+
+def test_the_window_warns_beyond_the_line_length_it_is_validated_for():
+    valid = PlantScenario(spans=WINDOW_MESH_VALID_SPANS, mesh='window')
+    assert mesh_warning(valid) is None
+    longer = valid.replace(spans=WINDOW_MESH_VALID_SPANS + 1)
+    assert f'up to {WINDOW_MESH_VALID_SPANS} spans' in mesh_warning(longer)
+    assert mesh_warning(longer.replace(mesh='full')) is None
+    assert mesh_warning(longer.replace(window_spans=WINDOW_MESH_VALID_SPANS + 1)) is None     # covers the line
 
 
 def test_a_window_as_long_as_the_line_is_the_full_mesh_bit_for_bit(beijing_tianjin, dsa380):
