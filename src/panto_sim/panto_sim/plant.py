@@ -28,21 +28,23 @@ the pantograph, 5 ahead; EN 50318 statistics of metrics.py on the two central sp
 and 360 km/h; from 20 spans on it is not (20 spans, 280 km/h: actual minimum -2.2 %; 30 spans,
 320 km/h: sigma -1.9 %). On a 100-span line sigma differs by -0.9 / -3.0 / +0.9 % at 280 / 320 / 360
 km/h, the worst statistic by +4.5 / +4.4 / -2.8 % (the minima). The error comes from both ends,
-each with every slide, not from the absorbing dashpots between slides (a window whose front stays put
-matches the full mesh to 0.1-0.4 N of force):
+each with every slide, not from the absorbing dashpots between slides (a window that has not slid
+yet matches the full mesh to 0.05-0.5 N of force). Each end alone, at 320 km/h on 100 spans: the
+rear 4 spans behind with the front 45 ahead, sigma -3.1 %; the front 4 ahead with the rear 45
+behind, -1.1 %.
 - the front: the span entering at rest removes the precursor the full mesh carries there (about
   3 mm, CW and MW in phase, ~35 m wavelength, 5 spans ahead at 320 km/h); the step launches a wave
-  back that reaches the pantograph at c + v within 1.5 spans of travel. With the front 45 spans
-  ahead sigma still differs by -3.1 % at 320 km/h (100 spans), with the rear 45 behind by -1.1 %;
-  a 12-span window given the full mesh's state for each entering span cuts the force difference
-  from 3.4 N to 0.45 N rms. Guessing that state from what the window holds (d'Alembert
-  continuation of the front boundary's motion at c, at v or at the phase speed, its static
-  extension, a copy of the last span, a one-way driven ghost span) did not get below 2.3 N rms.
-- the rear: each slide cuts off the ringing wake (damping ratio 0.005) and launches its forward
-  half at c towards the pantograph. More spans behind reduce it (9 behind and 5 ahead: sigma
-  +0.2 %); a graded damping layer in the 2 rear spans (mass-proportional, 20 1/s at the end)
-  brings the 100-span errors to -0.1 / +0.3 / +0.7 % (worst statistic 2.5 %) but makes 20-30-span
-  lines worse than without it (24 spans, 280 km/h: sigma +0.7 % -> +1.6 %), so it is not used.
+  back that reaches the pantograph at c + v within 1.5 spans of travel. A 12-span window given
+  the full mesh's state for each entering span cuts the force difference from 3.4 N to 0.45 N rms.
+  Guessing that state from what the window holds (d'Alembert continuation of the front
+  boundary's motion at c, at v or at the phase speed, its static extension, a copy of the last
+  span, a one-way driven ghost span) did not get below 2.3 N rms.
+- the rear: each slide cuts off the ringing wake (damping ratio 0.005); in the string picture the
+  dashpot then lacks the wake's forward-running half, a wave that runs at c to the pantograph.
+  More spans behind reduce it (9 behind and 5 ahead: sigma +0.2 %); a graded damping layer in the
+  2 rear spans (mass-proportional, 20 1/s at the end) brings the 100-span errors to -0.1 / +0.3 /
+  +0.7 % (worst statistic 2.5 %) but makes 20-30-span lines worse than without it (24 spans,
+  280 km/h: sigma +0.7 % -> +1.6 %), so it is not used.
 
 The plant holds parameters and caches only; ``initial_state()`` returns the static state and
 ``step(state, u)`` a new state and the outputs. A step is bounded by the banded solve (LAPACK
