@@ -77,6 +77,7 @@ class ContactSolver:
         self._dropper_cw_list, self._dropper_mw_list = cw.tolist(), mw.tolist()
         self._node_x = catenary.mesh.node_x.tolist()
         self._element_cache = collections.OrderedDict()
+        self._element_cache_size = 2 * ELEMENT_BATCH     # raised by prebuild_elements
         self._dropper_cache = collections.OrderedDict()
         self._slack_cache = collections.OrderedDict()
         self._dropper_element_cache = {}
@@ -157,8 +158,17 @@ class ContactSolver:
                 columns=columns, local_columns=np.ascontiguousarray(columns[safe - lo]),
                 static_local=static_local, safe_list=safe_list, mask_list=mask_list,
                 static_list=static_local.tolist(), tension_per_unit=tension_per_unit)
-        while len(self._element_cache) > 2 * ELEMENT_BATCH:
+        while len(self._element_cache) > self._element_cache_size:
             self._element_cache.popitem(last=False)
+
+    def prebuild_elements(self, first, last):
+        """Build the contact data of elements first..last now and keep all of them (a real-time run:
+        no ~1 ms batch build on the loop's path every ELEMENT_BATCH elements). The batches are the
+        ones the forward-moving pantograph would build, in the same order, so the data are the same
+        bit for bit."""
+        self._element_cache_size = max(self._element_cache_size, last - first + 1 + 2 * ELEMENT_BATCH)
+        for element in range(first, last + 1):
+            self.element(element)
 
     # -- droppers ----------------------------------------------------------------------------
     def _droppers_inside(self, lo, hi):

@@ -305,6 +305,20 @@ class Plant:
             support_uplift_m=self._support_uplift(self.section(state.first_span), state.u, state.first_span),
             applied_force_N=0.0, in_contact=True, slack_droppers=0, active_set_iterations=0)
 
+    def prebuild_contact(self, last_step, max_elements=4096):
+        """Build the contact data of every element the pantograph crosses up to ``last_step`` (full mesh),
+        so that a paced (real-time) run does no first-time work on its loop's path; bit-identical
+        results. Returns the elements built (0 for a window mesh or a path of more than
+        ``max_elements``, ~12 kB each: those build on the way, as always)."""
+        if self._fixed_section is None:
+            return 0
+        first = self.catenary.contact_element(self.contact_position(0))[0]
+        last = self.catenary.contact_element(self.contact_position(min(last_step, self.total_steps)))[0]
+        if last - first + 1 > max_elements:
+            return 0
+        self.contact.prebuild_elements(first, last)
+        return last - first + 1
+
     # -- the time step ------------------------------------------------------------------------
     def step(self, state, actuator_force_N):
         """Advance one step of ``dt`` with the force ``actuator_force_N`` on the last mass.

@@ -319,3 +319,25 @@ def test_active_set_solution_satisfies_the_contact_and_slack_equations(beijing_t
         assert correction == pytest.approx(tension_free[j] + plant.kd * (correction_u[mw[j]] - correction_u[cw[j]]),
                                            rel=1e-9)
     assert compliance * force + wire_shift == pytest.approx(head * force + wire, rel=1e-9)
+
+
+def test_prebuilt_contact_data_gives_the_same_run_bit_for_bit():
+    # a paced plant builds every contact element before step 0 (Plant.prebuild_contact): the batches are
+    # those the moving pantograph builds, so the trace is the lazily built one exactly
+    from panto_msgs_py.pantograph import load_pantograph
+    from panto_sim.params import PlantScenario, load_line
+    from panto_sim.plant import Plant
+    line, pantograph = load_line('beijing_tianjin'), load_pantograph('dsa380')
+    forces = []
+    for prebuild in (False, True):
+        plant = Plant(line, pantograph, PlantScenario(speed_kmh=320.0, spans=4, dt_s=1e-3, element_length_m=0.5))
+        if prebuild:
+            built = plant.prebuild_contact(400)
+            assert built == plant.catenary.contact_element(plant.contact_position(400))[0] - \
+                plant.catenary.contact_element(plant.contact_position(0))[0] + 1 > 16
+        state, run = plant.initial_state(), []
+        for k in range(400):
+            state, out = plant.step(state, 5.0 * np.sin(0.05 * k))
+            run.append(out.contact_force_N)
+        forces.append(run)
+    assert forces[0] == forces[1]
