@@ -103,10 +103,11 @@ def test_recorder_on_the_feed_writes_what_was_fed_and_observers_still_see_it(tmp
             executor.add_node(node)
         try:
             assert spin_until(executor, lambda: recorder.unmatched_loop_topics == 0
-                              and publishers[T.CONTACT_FORCE].publisher.get_subscription_count() == 1, 10.0)
-            # the recorder subscribes to the feed, not to the topics themselves
-            assert publishers[T.CLOCK].publisher.get_subscription_count() == 0
-            assert recorder.count_subscribers(T.CONTACT_FORCE) == 1        # the observer alone
+                              and publishers[T.CONTACT_FORCE].publisher.get_subscription_count() >= 1, 10.0)
+            # the recorder subscribes to the feed, not to the topics themselves (its own subscriptions:
+            # the domain is shared with the rest of the suite, whose nodes may still be leaving)
+            own = {subscription.topic_name for subscription in recorder.subscriptions}
+            assert '/plant/record_feed' in own and not own & {'/clock', '/plant/contact_force', '/plant/support_uplift'}
             for k in range(steps):
                 for name, payload in _plant_records(k):
                     publishers[name].publish(payload)
@@ -140,9 +141,11 @@ def test_local_bus_delivers_in_process_once_and_keeps_outside_traffic():
 
     spec = T.TOPICS[T.CONTACT_FORCE]
     codec = cdr.WrenchZCodec(T.COLLECTOR_FRAME)
+    # a namespace of its own: the suite's other graphs on this domain never match these endpoints
+    namespace = '/local_bus_test'
     with ros_context() as inside, ros_context() as outside:
-        source = rclpy.create_node('plant', context=inside)
-        sink = rclpy.create_node('estimator', context=inside)
+        source = rclpy.create_node('plant', context=inside, namespace=namespace)
+        sink = rclpy.create_node('estimator', context=inside, namespace=namespace)
         publisher = source.create_publisher(msg_class(spec), T.CONTACT_FORCE, qos_profile(spec))
         got, nested = [], []
 
@@ -154,7 +157,7 @@ def test_local_bus_delivers_in_process_once_and_keeps_outside_traffic():
 
         sink.create_subscription(msg_class(spec), T.CONTACT_FORCE, on_message, qos_profile(spec), raw=True)
         bus = LocalBus([source, sink], [T.CONTACT_FORCE])
-        assert bus.topics == ['/' + T.CONTACT_FORCE]
+        assert bus.topics == [f'{namespace}/{T.CONTACT_FORCE}']
         executor = SingleThreadedExecutor(context=inside)
         for node in (source, sink):
             executor.add_node(node)
@@ -166,7 +169,7 @@ def test_local_bus_delivers_in_process_once_and_keeps_outside_traffic():
         spin_until(executor, lambda: False, 0.3)
         assert len(got) == 6 and bus.published_outside == 0           # nothing went through DDS
 
-        observer = rclpy.create_node('observer', context=outside)
+        observer = rclpy.create_node('observer', context=outside, namespace=namespace)
         seen = []
         observer.create_subscription(msg_class(spec), T.CONTACT_FORCE, seen.append, qos_profile(spec), raw=True)
         outside_executor = SingleThreadedExecutor(context=outside)
