@@ -20,7 +20,9 @@ callback instead, as ``rclcpp`` does for nodes in one component container with
 
 Only topics with a local publisher and a local subscription are shortcut, and only those
 ``topics`` names (the loop's per-step topics); ``/diagnostics`` and the one-shot gain go through
-DDS as before.
+DDS as before. The DDS copies are recognised by their bytes, so the filter needs ``raw=True``
+subscriptions, which every loop subscription of the panto nodes is; a typed one would get a
+message twice while an outside subscriber makes the publisher use DDS.
 """
 import collections
 
