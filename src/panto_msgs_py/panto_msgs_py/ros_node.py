@@ -187,6 +187,8 @@ def run_node(node_class, args=None, prog=None, drive=None):
 
 
 def _run_node(node_class, argv, prog, drive, stop):
+    # before rclpy.init: the middleware's threads, created there, inherit the affinity and priority
+    apply_scheduling(prog=prog)
     try:
         rclpy.init(args=argv)
     except KeyboardInterrupt:
@@ -198,7 +200,6 @@ def _run_node(node_class, argv, prog, drive, stop):
         return EXIT_BAD_INPUT
     node = profiler = None
     status = 0
-    apply_scheduling(prog=prog)
     timing = CallbackTimer() if os.environ.get('PANTO_TIMING') else None
     if timing is not None:
         timing.install(node_class)

@@ -67,12 +67,12 @@ def run_composed(args=None, node_classes=NODE_CLASSES, prog=PROG):
     """Build ``node_classes`` in one context with the same argv, spin them on one executor until the
     first (the plant) is done; returns its exit status (2 for a refused parameter)."""
     argv = list(sys.argv if args is None else args)
+    apply_scheduling(prog=prog)      # before rclpy.init: the middleware's threads inherit it
     try:
         rclpy.init(args=argv)
     except Exception as error:      # malformed --ros-args: rcl's message, one line
         print(f'{prog}: error: {" ".join(str(error).split())}', file=sys.stderr)
         return EXIT_BAD_INPUT
-    apply_scheduling(prog=prog)
     timing = CallbackTimer() if os.environ.get('PANTO_TIMING') else None
     if timing is not None:
         for node_class in node_classes:
