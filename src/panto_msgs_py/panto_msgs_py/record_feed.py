@@ -27,9 +27,11 @@ from panto_msgs_py.param_schema import param_field
 FEED_SUFFIX = 'record_feed'
 FEED_PRODUCERS = ('plant', 'sensors', 'estimator', 'controller')
 FEED_MSG_TYPE = 'std_msgs/msg/UInt8MultiArray'
-# KEEP_ALL reliable: a recorder that falls behind slows the producer's publish (back-pressure)
-# instead of losing a batch; a batch is ~40 kB, so 64 of them bound the writer's memory.
-FEED_QOS = _qos.QosSpec(reliability='reliable', durability='volatile', history='keep_all', depth=64)
+# Reliable, KEEP_LAST 256: a producer never blocks on the recorder (KEEP_ALL would stall the loop
+# for the writer's max_blocking_time at every flush once a killed recorder's reader fills the
+# history); 256 batches (~10 MB) are ~12 s of a 1 kHz loop's feed, far more than a live recorder
+# ever falls behind, and what a dead one lets go of is the oldest.
+FEED_QOS = _qos.QosSpec(reliability='reliable', durability='volatile', history='keep_last', depth=256)
 # 256 messages (~36 plant steps, ~25-40 kB) per batch: far below Fast DDS's 0.5 MB shared-memory
 # segment, large enough that the batch's publish (~60 us) costs < 2 us per message.
 FEED_MAX_RECORDS = 256

@@ -14,7 +14,7 @@ class RecordFeed:
     """``<producer>/record_feed``: the producer's per-step messages in batches (``enabled``), else nothing.
 
     A batch goes out when full and on a wall-clock timer (FEED_PERIOD_S), so the messages of a loop
-    that stopped reach the recorder within that period; :meth:`flush` at a node's finish sends the rest.
+    that stopped reach the recorder within that period; :meth:`close` at a node's finish sends the rest.
     """
 
     def __init__(self, node, producer, enabled):
