@@ -229,9 +229,9 @@ def encode_float64_multi_array(dims, data, data_offset=0):
 
 
 def encode_diagnostic_counts(t_ns, node_name, counts, message=''):
-    """CDR of the ``diagnostic_msgs/DiagnosticArray`` of ros_convert.diagnostic_counts_msg (one status:
-    level OK when every count is 0, else WARN; the counts as sorted key/value strings; hardware id
-    ``panto``). Built from bytes: a typed DiagnosticArray publish costs ~200 us per node and second,
+    """CDR of the ``diagnostic_msgs/DiagnosticArray`` every panto node reports its counts in: one status
+    named ``node_name``, level OK when every count is 0, else WARN, the message (default ``ok`` /
+    ``messages dropped``), hardware id ``panto``, the counts as sorted key/value strings. Built from bytes: a typed DiagnosticArray publish costs ~200 us per node and second,
     and the five nodes' heartbeats falling in one executor turn were two late steps every second
     in a paced run."""
     counts = {str(key): int(value) for key, value in counts.items()}

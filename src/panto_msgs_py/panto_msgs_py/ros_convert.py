@@ -13,7 +13,7 @@ import array
 
 import numpy as np
 from builtin_interfaces.msg import Time
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import AccelStamped, PointStamped, WrenchStamped
 from rclpy.serialization import deserialize_message
 from rosgraph_msgs.msg import Clock
@@ -21,9 +21,10 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, Header, MultiArrayDimension
 
 from panto_msgs_py import topics
+from panto_msgs_py.cdr import encode_diagnostic_counts
 from panto_msgs_py.convert import GAIN_LABEL_FORMAT
 from panto_msgs_py.ros_topics import msg_class
-from panto_msgs_py.stamps import ns_from_seconds, sec_nanosec_from_ns
+from panto_msgs_py.stamps import ns_from_seconds, ns_from_stamp, sec_nanosec_from_ns
 
 
 def stamp_from_ns(t_ns):
@@ -117,16 +118,10 @@ def gain_msg(K, gamma):
 
 
 def diagnostic_counts_msg(stamp, node_name, counts, message=''):
-    """``diagnostic_msgs/DiagnosticArray`` with one status for ``node_name`` listing integer ``counts``.
-
-    The level is OK when every count is zero, WARN otherwise; ``hardware_id`` is ``panto``.
-    """
-    counts = {str(key): int(value) for key, value in counts.items()}
-    level = DiagnosticStatus.OK if not any(counts.values()) else DiagnosticStatus.WARN
-    status = DiagnosticStatus(level=level, name=node_name, hardware_id='panto',
-                              message=message or ('ok' if level == DiagnosticStatus.OK else 'messages dropped'),
-                              values=[KeyValue(key=key, value=str(value)) for key, value in sorted(counts.items())])
-    return DiagnosticArray(header=header(stamp), status=[status])
+    """The ``diagnostic_msgs/DiagnosticArray`` of :func:`panto_msgs_py.cdr.encode_diagnostic_counts` (the one
+    definition of the status: level, default message, hardware id) as a typed message."""
+    return deserialize_message(encode_diagnostic_counts(ns_from_stamp(stamp), node_name, counts, message),
+                               DiagnosticArray)
 
 
 # ------------------------------------------------------------------------- reusable writers

@@ -114,13 +114,18 @@ def test_joint_state_codec_with_effort_both_ways():
 
 @pytest.mark.parametrize('counts, message', [({'late_commands': 0, 'actuator_timeouts': 0}, ''),
                                              ({'b': 3, 'a': 0}, ''), ({}, 'recording'), ({'x': 1}, 'custom ü')])
-def test_diagnostic_counts_bytes_decode_to_the_typed_message(counts, message):
+def test_diagnostic_counts_bytes_decode_to_the_status_they_describe(counts, message):
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
     from rclpy.serialization import deserialize_message
-    from diagnostic_msgs.msg import DiagnosticArray
 
-    from panto_msgs_py.ros_convert import diagnostic_counts_msg, stamp_from_ns
+    from panto_msgs_py.ros_convert import stamp_from_ns
     t_ns = 12_345_678_901
     decoded = deserialize_message(cdr.encode_diagnostic_counts(t_ns, 'plant/loop_latency', counts, message),
                                   DiagnosticArray)
-    assert decoded == diagnostic_counts_msg(stamp_from_ns(t_ns), 'plant/loop_latency', counts, message)
-    assert decoded.status[0].level == (b'\x00' if not any(counts.values()) else b'\x01')
+    warn = any(counts.values())
+    expected = DiagnosticArray(status=[DiagnosticStatus(
+        level=DiagnosticStatus.WARN if warn else DiagnosticStatus.OK, name='plant/loop_latency',
+        message=message or ('messages dropped' if warn else 'ok'), hardware_id='panto',
+        values=[KeyValue(key=key, value=str(value)) for key, value in sorted(counts.items())])])
+    expected.header.stamp = stamp_from_ns(t_ns)
+    assert decoded == expected

@@ -52,7 +52,7 @@ from rclpy.serialization import deserialize_message
 from std_msgs.msg import Float64MultiArray, UInt8MultiArray
 
 from panto_msgs_py import topics
-from panto_msgs_py.cdr import leading_stamp_ns
+from panto_msgs_py.cdr import encode_diagnostic_counts, leading_stamp_ns
 from panto_msgs_py.convert import gain_from_msg
 from panto_msgs_py.errors import PantoInputError
 from panto_msgs_py.mcap_writer import RunRecorder
@@ -60,7 +60,6 @@ from panto_msgs_py.param_schema import REQUIRED, param_field
 from panto_msgs_py.record_feed import (FED_TOPIC_PRODUCER, FEED_QOS, MalformedBatch, RecordFeedParameters,
                                        decode_batch, feed_topic)
 from panto_msgs_py.ros_clock import StampClock, default_use_sim_time, steady_clock
-from panto_msgs_py.ros_convert import diagnostic_counts_msg
 from panto_msgs_py.ros_node import declare_node_parameters, run_node
 from panto_msgs_py.ros_topics import msg_class, qos_profile
 from panto_msgs_py.ros_signals import close_recorder_on_signals
@@ -257,7 +256,7 @@ class RecorderNode(Node):
         message = 'recording' if not names else f'no publisher matched yet on {", ".join(names[:3])}' + (
             f' and {len(names) - 3} more' if len(names) > 3 else '')
         try:
-            self._status_pub.publish(diagnostic_counts_msg(self.get_clock().now().to_msg(), self.get_name(),
+            self._status_pub.publish(encode_diagnostic_counts(self.get_clock().now().nanoseconds, self.get_name(),
                                                            {'unmatched_loop_topics': len(names)}, message))
         except Exception:       # noqa: BLE001  context shutting down: the status is best effort
             pass

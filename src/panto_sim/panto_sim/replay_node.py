@@ -36,7 +36,7 @@ from panto_msgs_py.errors import PantoInputError
 from panto_msgs_py.param_schema import REQUIRED, param_field
 from panto_msgs_py.record_feed import FED_TOPIC_PRODUCER, RecordFeedParameters
 from panto_msgs_py.recording import RecordingError, step_groups
-from panto_msgs_py.ros_record_feed import RecordFeed
+from panto_msgs_py.ros_record_feed import RecordFeed, StepPublisher
 from panto_msgs_py.ros_node import declare_node_parameters, run_node
 from panto_msgs_py.ros_topics import msg_class, qos_profile
 from panto_msgs_py.scenario_params import EXIT_FAILURE
@@ -93,18 +93,17 @@ class ReplayNode(Node):
         for part in self.skipped:
             self.get_logger().warning(f'{part}: replaying the rest')
         names = {name for name, _ in self.one_shot} | {name for _, group in self.groups for name, _ in group}
+        # record_feed: the replay stands in for the producers it replays, feeds included, so a recorder
+        # on the feeds records the replay as it records a live graph (ros_record_feed.StepPublisher)
+        self._feeds = {}
+        no_feed = RecordFeed(self, 'plant', False)
         self._pubs = {}
         for name in sorted(names) + ([topics.CLOCK] if p.clock else []):
-            spec = topics.topic_spec(name)
-            self._pubs[spec.name] = self.create_publisher(msg_class(spec), spec.name, qos_profile(spec))
-        # record_feed: the replay stands in for the producers it replays, feeds included, so a recorder
-        # on the feeds records the replay as it records a live graph
-        self._feeds = {}
-        if p.record_feed:
-            for name in self._pubs:
-                producer = FED_TOPIC_PRODUCER.get(name)
-                if producer is not None and producer not in self._feeds:
-                    self._feeds[producer] = RecordFeed(self, producer, True)
+            name = topics.topic_spec(name).name
+            producer = FED_TOPIC_PRODUCER.get(name) if p.record_feed else None
+            if producer is not None and producer not in self._feeds:
+                self._feeds[producer] = RecordFeed(self, producer, True)
+            self._pubs[name] = StepPublisher(self, name, self._feeds.get(producer, no_feed))
         self.wait_for = topics.topic_spec(p.wait_for).name if p.wait_for else None
         self.wait_after = topics.topic_spec(p.wait_after).name if p.wait_after else None
         self.answered_ns = -1
@@ -136,7 +135,7 @@ class ReplayNode(Node):
         p = self.params
         now = time.monotonic()
         if self.phase == 'start':
-            complete = all(pub.get_subscription_count() > 0 or self._fed_and_taken(name)
+            complete = all(pub.publisher.get_subscription_count() > 0 or self._fed_and_taken(name)
                            for name, pub in self._pubs.items())
             if self.wait_for:
                 complete = complete and self.count_publishers(self.wait_for) > 0
@@ -148,8 +147,8 @@ class ReplayNode(Node):
         if self.phase == 'settle':
             if now - self.phase_since < p.settle_s:
                 return False
-            for name, data in self.one_shot:
-                self._pubs[name].publish(data)
+            for name, data in self.one_shot:     # TRANSIENT_LOCAL: published whoever listens yet
+                self._pubs[name].publisher.publish(data)
             self.phase = 'run'
             self.wall_start = now
         return True
@@ -157,14 +156,6 @@ class ReplayNode(Node):
     def _fed_and_taken(self, name):
         feed = self._feeds.get(FED_TOPIC_PRODUCER.get(name))
         return feed is not None and feed.subscriber_count() > 0
-
-    def _publish(self, name, data):
-        """On the topic while someone subscribes, and into its producer's feed (record_feed)."""
-        if self._pubs[name].get_subscription_count():
-            self._pubs[name].publish(data)
-        feed = self._feeds.get(FED_TOPIC_PRODUCER.get(name))
-        if feed is not None:
-            feed.add(name, data)
 
     def _needs_answer(self, group):
         if not self.wait_for:
@@ -212,9 +203,9 @@ class ReplayNode(Node):
 
     def _publish_group(self, t_ns, group):
         if self.params.clock:
-            self._publish(topics.CLOCK, encode_clock(t_ns))
+            self._pubs[topics.CLOCK].publish(encode_clock(t_ns))
         for name, data in group:
-            self._publish(name, data)
+            self._pubs[name].publish(data)
             self.published += 1
         self.last_group_size = len(group) + 1
 
