@@ -35,7 +35,7 @@ from panto_sim.workbench.design import build_plant
 from panto_sim.workbench.figures import pyplot, save_figure
 from panto_sim.workbench.loop import run
 from panto_sim.workbench.scenario import Scenario
-from panto_sim.workbench.tables import markdown_table
+from panto_sim.workbench.tables import markdown_table, mean_and_spread
 
 SPEEDS = (280.0, 320.0, 360.0)
 CONTROLLERS = tuple(name for name in BUILTINS if name != 'passive')
@@ -202,10 +202,6 @@ def write_figures(out_dir, report, traces):
     return written
 
 
-def _pm(mean, spread, digits=1):
-    return f'{mean:.{digits}f} ± {spread:.{digits}f}'
-
-
 def controllers_table(report):
     rows = []
     for speed, entries in report['speeds'].items():
@@ -213,15 +209,15 @@ def controllers_table(report):
             paper = PAPER_HINF.get(speed) if name == 'hinf' else None
             rmse = e['estimator_rmse']
             rows.append([speed, name,
-                         _pm(e['contact_force_std_reduction_percent'], e['contact_force_std_reduction_spread_over_seeds']),
-                         _pm(e['contact_force_std_reduction_windows_percent'], e['contact_force_std_reduction_spread']),
+                         mean_and_spread(e['contact_force_std_reduction_percent'], e['contact_force_std_reduction_spread_over_seeds'], 1),
+                         mean_and_spread(e['contact_force_std_reduction_windows_percent'], e['contact_force_std_reduction_spread'], 1),
                          f"{paper['contact_force_std_reduction_percent']:.2f}" if paper else '',
-                         _pm(e['collector_acceleration_std_reduction_percent'],
-                             e['collector_acceleration_std_reduction_spread_over_seeds']),
-                         _pm(e['collector_acceleration_std_reduction_windows_percent'],
-                             e['collector_acceleration_std_reduction_spread']),
+                         mean_and_spread(e['collector_acceleration_std_reduction_percent'],
+                                         e['collector_acceleration_std_reduction_spread_over_seeds'], 1),
+                         mean_and_spread(e['collector_acceleration_std_reduction_windows_percent'],
+                                         e['collector_acceleration_std_reduction_spread'], 1),
                          f"{paper['collector_acceleration_std_reduction_percent']:.2f}" if paper else '',
-                         _pm(e['mean_force_change_N'], e['mean_force_change_N_spread'], 2),
+                         mean_and_spread(e['mean_force_change_N'], e['mean_force_change_N_spread'], 2),
                          f"{e['passive_max_force_N']:.0f}→{e['max_force_N']:.0f} / "
                          f"{e['passive_min_force_N']:.0f}→{e['min_force_N']:.0f}",
                          f"{e['control_force_rms_N']:.1f}", f"{e['control_force_max_abs_N']:.0f}",

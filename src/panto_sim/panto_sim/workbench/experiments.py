@@ -29,7 +29,7 @@ from panto_sim.workbench.design import build_plant
 from panto_sim.workbench.figures import pyplot, save_figure
 from panto_sim.workbench.loop import run
 from panto_sim.workbench.scenario import Scenario
-from panto_sim.workbench.tables import markdown_table
+from panto_sim.workbench.tables import markdown_table, mean_and_spread
 
 PAPER = {
     'speeds': {'280': {'contact_force_std_reduction_percent': 29.55, 'collector_acceleration_std_reduction_percent': 23.20},
@@ -262,55 +262,51 @@ def write_figures(out_dir, figures):
     return written
 
 
-def _pm(mean, spread, digits=2):
-    return f'{mean:.{digits}f} ± {spread:.{digits}f}'
-
-
 def experiment_table(report):
     rows = []
     for speed in ('280', '320', '360'):
         entry = report[speed]
         paper = PAPER['speeds'][speed]
         rows.append((f'σ(F) reduction, {speed} km/h [%]', paper['contact_force_std_reduction_percent'],
-                     _pm(entry['contact_force_std_reduction_percent'], entry['contact_force_std_reduction_percent_spread'])))
+                     mean_and_spread(entry['contact_force_std_reduction_percent'], entry['contact_force_std_reduction_percent_spread'], 2)))
         rows.append((f'σ(PCA) reduction, {speed} km/h [%]', paper['collector_acceleration_std_reduction_percent'],
-                     _pm(entry['collector_acceleration_std_reduction_percent'],
-                         entry['collector_acceleration_std_reduction_percent_spread'])))
+                     mean_and_spread(entry['collector_acceleration_std_reduction_percent'],
+                                     entry['collector_acceleration_std_reduction_percent_spread'], 2)))
         rows.append((f'mean force change (spans 2..N-1), {speed} km/h [N]', '0 ("unchanged")',
-                     _pm(entry['mean_force_change_N'], entry['mean_force_change_N_spread'])))
+                     mean_and_spread(entry['mean_force_change_N'], entry['mean_force_change_N_spread'], 2)))
         rows.append((f'mean force change (2 central spans), {speed} km/h [N]', '0 ("unchanged")',
-                     _pm(entry['section_mean_force_change_N'], entry['section_mean_force_change_N_spread'])))
+                     mean_and_spread(entry['section_mean_force_change_N'], entry['section_mean_force_change_N_spread'], 2)))
         rows.append((f'max / min force, {speed} km/h [N]', 'max ↓, min ↑ (Fig. 10)',
                      f"{entry['passive_max_N']:.1f} → {entry['active_max_N']:.1f} / "
                      f"{entry['passive_min_N']:.1f} → {entry['active_min_N']:.1f}"))
-        rows.append((f'control force RMS, {speed} km/h [N]', '—', _pm(entry['control_force_rms_N'], entry['control_force_rms_N_spread'])))
+        rows.append((f'control force RMS, {speed} km/h [N]', '—', mean_and_spread(entry['control_force_rms_N'], entry['control_force_rms_N_spread'], 2)))
         paper_gain_entry = report[f'paper_gain_{speed}']
         rows.append((f"the paper's printed K on this plant: σ(F) reduction, {speed} km/h [%]", '—',
-                     _pm(paper_gain_entry['contact_force_std_reduction_percent'],
-                         paper_gain_entry['contact_force_std_reduction_percent_spread'])
+                     mean_and_spread(paper_gain_entry['contact_force_std_reduction_percent'],
+                                     paper_gain_entry['contact_force_std_reduction_percent_spread'], 2)
                      + f" (RMS u {paper_gain_entry['control_force_rms_N']:.1f} N)"))
         rows.append((f'control force dominant frequency, {speed} km/h [Hz]', '≈ 2 (Fig. 11)',
-                     _pm(entry['dominant_frequency_Hz'], entry['dominant_frequency_Hz_spread'])))
+                     mean_and_spread(entry['dominant_frequency_Hz'], entry['dominant_frequency_Hz_spread'], 2)))
     rmse = report['360']['estimator_rmse']
     labels = ['x1 [m]', 'x2 [m]', 'x3 [m]', 'x1\' [m/s]', 'x2\' [m/s]', 'x3\' [m/s]']
     for label, value, spread, paper_value in zip(labels, rmse, report['360']['estimator_rmse_spread'],
                                                  PAPER['estimator_rmse_360']):
-        rows.append((f'estimator RMSE {label}, 360 km/h', paper_value, f'{value:.4f} ± {spread:.4f}'))
+        rows.append((f'estimator RMSE {label}, 360 km/h', paper_value, mean_and_spread(value, spread, 4)))
     threshold = report['threshold_280']
     rows.append(('thresholded (Eq. 25) σ(F) reduction, 280 km/h [%]', 24.46,
-                 _pm(threshold['contact_force_std_reduction_percent'], threshold['contact_force_std_reduction_percent_spread'])))
+                 mean_and_spread(threshold['contact_force_std_reduction_percent'], threshold['contact_force_std_reduction_percent_spread'], 2)))
     rows.append(('thresholded: longest interval between actions [s]', 0.321,
-                 _pm(threshold['longest_interval_s'], threshold['longest_interval_s_spread'], 3)))
+                 mean_and_spread(threshold['longest_interval_s'], threshold['longest_interval_s_spread'], 3)))
     rows.append(('thresholded: actuator actions in the section', '—',
-                 _pm(threshold['actuator_actions'], threshold['actuator_actions_spread'], 0)))
+                 mean_and_spread(threshold['actuator_actions'], threshold['actuator_actions_spread'], 0)))
     for case, paper_value in PAPER['perturbation_280'].items():
         entry = report['perturbation_280'][case]
         rows.append((f'{case} σ(F) reduction, 280 km/h [%]', paper_value,
-                     _pm(entry['contact_force_std_reduction_percent'], entry['contact_force_std_reduction_percent_spread'])))
+                     mean_and_spread(entry['contact_force_std_reduction_percent'], entry['contact_force_std_reduction_percent_spread'], 2)))
     for entry, paper_value in zip(report['unevenness_280'], PAPER['unevenness_280']):
         rows.append((f"unevenness A = {entry['amplitude_m'] * 1e3:g} mm, λ = {entry['wavelength_m']:g} m: σ(F) reduction [%]",
-                     paper_value, _pm(entry['contact_force_std_reduction_percent'],
-                                      entry['contact_force_std_reduction_percent_spread'])))
+                     paper_value, mean_and_spread(entry['contact_force_std_reduction_percent'],
+                                                  entry['contact_force_std_reduction_percent_spread'], 2)))
     return '\n'.join(markdown_table(rows, ['quantity', 'paper',
                                            f"panto (mean ± spread over {len(report['seeds'])} seeds)"]))
 

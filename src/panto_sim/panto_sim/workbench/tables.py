@@ -13,6 +13,11 @@ def markdown_table(rows, headers):
     return lines
 
 
+def mean_and_spread(mean, spread, digits):
+    """A table cell "mean ± spread" (over seeds or 2-span windows), both to ``digits`` decimals."""
+    return f'{mean:.{digits}f} ± {spread:.{digits}f}'
+
+
 def write_experiment_tables(out_dir, files):
     """An experiment's own tables ``{name: text}``, replaced on a rerun, atomically (never half-written)."""
     for name, text in files.items():
