@@ -145,6 +145,14 @@ def _params(where, entry, schema):
     return tuple(values)
 
 
+def _kind(where, entry, kinds):
+    """The entry's ``kind`` and its parameter schema from ``kinds``; an unknown kind is one error line."""
+    kind = entry.get('kind')
+    if kind not in kinds:
+        raise PantoInputError(f'{where}: kind={kind!r} must be one of {", ".join(kinds)}')
+    return kind, kinds[kind]
+
+
 def parse_faults(data, source='faults', channel_count=None):
     """A :class:`FaultSpec` from the mapping of a faults file; a bad entry is one :class:`PantoInputError` line."""
     if not isinstance(data, dict):
@@ -153,10 +161,7 @@ def parse_faults(data, source='faults', channel_count=None):
     sensors, actuator, links = [], [], []
     for index, entry in enumerate(_entries(source, data, 'sensors')):
         where = f'{source}: sensors[{index}]'
-        kind = entry.get('kind')
-        if kind not in SENSOR_FAULT_KINDS:
-            raise PantoInputError(f'{where}: kind={kind!r} must be one of {", ".join(SENSOR_FAULT_KINDS)}')
-        schema = SENSOR_FAULT_KINDS[kind]
+        kind, schema = _kind(where, entry, SENSOR_FAULT_KINDS)
         reject_unknown_keys(where, entry, ('kind', 'channel', *WINDOW_KEYS, *schema))
         channel = _value(where, 'channel', entry.get('channel', 0), (0, 63, '', 0))
         if channel_count is not None and channel >= channel_count:
@@ -165,10 +170,7 @@ def parse_faults(data, source='faults', channel_count=None):
         sensors.append(Fault('sensors', kind, index, _params(where, entry, schema), channel, start, stop))
     for index, entry in enumerate(_entries(source, data, 'actuator')):
         where = f'{source}: actuator[{index}]'
-        kind = entry.get('kind')
-        if kind not in ACTUATOR_FAULT_KINDS:
-            raise PantoInputError(f'{where}: kind={kind!r} must be one of {", ".join(ACTUATOR_FAULT_KINDS)}')
-        schema = ACTUATOR_FAULT_KINDS[kind]
+        kind, schema = _kind(where, entry, ACTUATOR_FAULT_KINDS)
         reject_unknown_keys(where, entry, ('kind', *WINDOW_KEYS, *schema))
         start, stop = _window(where, entry)
         actuator.append(Fault('actuator', kind, index, _params(where, entry, schema), -1, start, stop))
