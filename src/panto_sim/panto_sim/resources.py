@@ -12,14 +12,14 @@ import os
 
 from panto_msgs_py.errors import PantoInputError
 
-#: Bytes per catenary DOF held by the plant: K and M (CSR), the Newmark right-hand-side operator
-#: [M a0 + C a1, M a2 + C a4, M a3 + C a5] (3x the entries of K), the banded matrix and its banded
-#: Cholesky factor (half-bandwidth 7: 8 rows each) and the state vectors. Measured with VmRSS
-#: (/proc/self/status) after building 12- and 100-span Beijing-Tianjin plants (4608 and 38400 DOFs,
-#: +10.2 MB and +53.0 MB): the slope is 1296 B/DOF.
-PLANT_BYTES_PER_DOF = 1300
-#: The rest of a plant build (droppers, mesh, element tables) that does not scale with the DOFs
-#: (the 12-span build's +10.2 MB less 4608 x 1296 B), with margin.
+#: Bytes per catenary DOF held by the plant: K and M (CSR), the sparse right-hand-side product with K
+#: alone (newmark.CatenaryNewmark), the banded Cholesky factor and its unit-diagonal copy (half-bandwidth
+#: 5: 6 rows each) and the state vectors. Measured with VmRSS (/proc/self/status) after building 12- and
+#: 100-span Beijing-Tianjin plants and 50 steps (4608 and 38400 DOFs, +10.0 MB and +30.7 MB): the slope
+#: is 613 B/DOF; 700 leaves a margin.
+PLANT_BYTES_PER_DOF = 700
+#: The rest of a plant build (droppers, mesh, element tables, contact caches) that does not scale with
+#: the DOFs (the 12-span build's +10.0 MB less 4608 x 613 B = 7.1 MB), with margin.
 PLANT_FIXED_BYTES = 8 * 1024 * 1024
 #: float64 histories of ``offline.simulate`` per step: time, position, contact force, collector
 #: acceleration, commanded and applied force, wire height (7) + displacement and velocity per mass
