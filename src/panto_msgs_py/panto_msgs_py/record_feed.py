@@ -68,63 +68,76 @@ def fed_topics(producer):
 FED_TOPIC_PRODUCER = {name: producer for producer in FEED_PRODUCERS for name in fed_topics(producer)}
 
 
-class RecordBatcher:
-    """The records of one producer waiting for their batch: ``add``, then ``take`` the CDR of the batch."""
+class BatchBuilder:
+    """The CDR of one batch built a record at a time: each ``add`` lays out its dim entry (label,
+    size, stride with their padding) at once, so ``finish`` only joins the parts. A flush then costs
+    ~20 us, not the ~0.7 us per record of laying out 256 dims on the loop's path at once (a stall
+    of ~0.2 ms in a paced step's ~0.5 ms of slack)."""
 
-    def __init__(self, producer, max_records=FEED_MAX_RECORDS):
-        allowed = fed_topics(producer)
-        self._label = {}
-        for name in allowed:                      # per topic: CDR string of the label, laid out once
-            label = name.encode('utf-8') + b'\x00'
-            self._label[name] = _UINT32.pack(len(label)) + label
-        self.max_records = max_records
-        self._names = []
+    def __init__(self):
+        self._dims = [_HEADER, b'']             # [1]: the record count, filled in by finish()
         self._payloads = []
+        self._offset = 4                        # bytes after the encapsulation header (CDR aligns there)
 
     def __len__(self):
         return len(self._payloads)
 
+    def add(self, label, payload):
+        """Append ``payload`` with ``label``, the topic's CDR string (uint32 length, UTF-8, NUL)."""
+        pad = -self._offset % 4                 # the label's uint32 length
+        tail_pad = -(self._offset + pad + len(label)) % 4      # size and stride: uint32
+        self._dims.append(b'\x00' * pad + label + b'\x00' * tail_pad + _DIM_TAIL.pack(len(payload), 0))
+        self._offset += pad + len(label) + tail_pad + 8
+        self._payloads.append(payload)
+
+    def finish(self):
+        """The batch's ``UInt8MultiArray`` CDR bytes."""
+        self._dims[1] = _UINT32.pack(len(self._payloads))
+        data = b''.join(self._payloads)
+        self._dims.append(b'\x00' * (-self._offset % 4) + _UINT32.pack(0) + _UINT32.pack(len(data)))  # data_offset, len
+        self._dims.append(data)
+        return b''.join(self._dims)
+
+
+def label_cdr(name):
+    """The CDR string of a topic's name: uint32 length (with the NUL), UTF-8, NUL."""
+    text = name.encode('utf-8') + b'\x00'
+    return _UINT32.pack(len(text)) + text
+
+
+class RecordBatcher:
+    """The records of one producer waiting for their batch: ``add``, then ``take`` the CDR of the batch."""
+
+    def __init__(self, producer, max_records=FEED_MAX_RECORDS):
+        self._label = {name: label_cdr(name) for name in fed_topics(producer)}    # laid out once per topic
+        self.max_records = max_records
+        self._batch = BatchBuilder()
+
+    def __len__(self):
+        return len(self._batch)
+
     def add(self, topic, payload):
         """Queue ``payload`` (the CDR bytes published on ``topic``); True when the batch is full."""
-        if topic not in self._label:
+        label = self._label.get(topic)
+        if label is None:
             raise ValueError(f'topic {topic!r} is not carried by this feed ({", ".join(self._label)})')
-        self._names.append(topic)
-        self._payloads.append(payload)
-        return len(self._payloads) >= self.max_records
+        self._batch.add(label, payload)
+        return len(self._batch) >= self.max_records
 
     def take(self):
         """The batch's ``UInt8MultiArray`` CDR bytes (None when empty); the queue is emptied."""
-        if not self._payloads:
+        if not len(self._batch):
             return None
-        names, payloads = self._names, self._payloads
-        self._names, self._payloads = [], []
-        return encode_batch(names, payloads, self._label)
+        batch, self._batch = self._batch, BatchBuilder()
+        return batch.finish()
 
 
 def encode_batch(names, payloads, labels=None):
     """CDR of the ``UInt8MultiArray`` that carries ``payloads`` (bytes) published on ``names``."""
-    parts = [_HEADER, _UINT32.pack(len(payloads))]
-    offset = 4                                  # bytes after the encapsulation header
+    batch = BatchBuilder()
     for name, payload in zip(names, payloads):
-        label = labels[name] if labels else None
-        if label is None:
-            text = name.encode('utf-8') + b'\x00'
-            label = _UINT32.pack(len(text)) + text
-        pad = -offset % 4                       # the label's uint32 length (CDR aligns after the header)
-        if pad:
-            parts.append(b'\x00' * pad)
-        parts.append(label)
-        offset += 4 + pad + len(label)
-        pad = -offset % 4                       # size and stride: uint32
-        if pad:
-            parts.append(b'\x00' * pad)
-        parts.append(_DIM_TAIL.pack(len(payload), 0))
-        offset += pad + 8
-    pad = -offset % 4
-    data = b''.join(payloads)
-    parts.append(b'\x00' * pad + _UINT32.pack(0) + _UINT32.pack(len(data)))   # data_offset, len(data)
-    parts.append(data)
-    return b''.join(parts)
+        batch.add(labels[name] if labels else label_cdr(name), payload)
+    return batch.finish()
 
 
 class MalformedBatch(ValueError):
