@@ -17,6 +17,7 @@ of the next batch have been published too (so a late force still makes it), the 
 The summary (the plant's JSON line, ``/diagnostics``, ``panto report``): samples, instants,
 p50/p99/max in ms and a histogram on fixed edges (:data:`HISTOGRAM_EDGES_MS`), so runs compare.
 """
+import bisect
 import math
 
 import numpy as np
@@ -33,11 +34,14 @@ def histogram_label(low, high):
     return f'gt_{low:g}ms' if math.isinf(high) else f'le_{high:g}ms'
 
 
+def histogram_bin(value_ms):
+    """Index of the bin (low, high] of :data:`HISTOGRAM_EDGES_MS` that holds ``value_ms`` (exactly 0 goes to the first)."""
+    return min(max(bisect.bisect_left(HISTOGRAM_EDGES_MS, value_ms) - 1, 0), len(HISTOGRAM_EDGES_MS) - 2)
+
+
 def histogram_counts(values_ms):
-    """Counts per bin (low, high] of :data:`HISTOGRAM_EDGES_MS` (a latency of exactly 0 goes to the first)."""
-    edges = np.array(HISTOGRAM_EDGES_MS)
-    index = np.clip(np.searchsorted(edges, np.asarray(values_ms, dtype=float), side='left') - 1, 0, len(edges) - 2)
-    return np.bincount(index, minlength=len(edges) - 1)
+    """Counts per bin of :func:`histogram_bin`."""
+    return np.bincount([histogram_bin(float(value)) for value in values_ms], minlength=len(HISTOGRAM_EDGES_MS) - 1)
 
 
 class LoopLatency:
@@ -51,6 +55,8 @@ class LoopLatency:
         self.published_s = np.full(self.instants, np.nan)
         self.latency_s = np.full(self.instants, np.nan)
         self.samples = 0
+        # per bin, counted as the samples come: the 1 Hz /diagnostics status then costs no pass over them
+        self.bin_counts = [0] * (len(HISTOGRAM_EDGES_MS) - 1)
         self.newest_published = -1      # index of the newest control instant published
         self.flushed = 0                # instants [0, flushed) already sent as batches
 
@@ -71,6 +77,7 @@ class LoopLatency:
         latency = wall_s - self.published_s[index]
         self.latency_s[index] = latency
         self.samples += 1
+        self.bin_counts[histogram_bin(latency * 1e3)] += 1
         return latency
 
     def due_batch(self):
@@ -100,13 +107,12 @@ class LoopLatency:
     def summary(self):
         """``{'samples', 'published_instants', 'p50_ms', 'p99_ms', 'max_ms', 'histogram': {'edges_ms', 'counts'}}``."""
         values_ms = self.latency_s[~np.isnan(self.latency_s)] * 1e3
-        counts = histogram_counts(values_ms)
-        percentile = (lambda q: float(np.percentile(values_ms, q))) if values_ms.size else (lambda q: None)
+        p50, p99 = np.percentile(values_ms, (50, 99)).tolist() if values_ms.size else (None, None)   # one partition
         return {'samples': int(values_ms.size), 'published_instants': self.published_instants(),
-                'p50_ms': percentile(50), 'p99_ms': percentile(99),
+                'p50_ms': p50, 'p99_ms': p99,
                 'max_ms': float(values_ms.max()) if values_ms.size else None,
                 'histogram': {'edges_ms': [e if math.isfinite(e) else None for e in HISTOGRAM_EDGES_MS],
-                              'counts': [int(c) for c in counts]}}
+                              'counts': list(self.bin_counts)}}
 
     def diagnostic_counts(self):
         """Integer values for ``/diagnostics``: samples, p50/p99/max in microseconds, one count per bin."""
