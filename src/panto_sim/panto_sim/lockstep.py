@@ -1,7 +1,7 @@
 """The plant node's scheduler as a pure state machine: lock-step and paced stepping, no rclpy.
 
 The protocol is described in ``plant_node.py``. This class owns the decisions: which phase the
-run is in (``graph`` -> ``settle`` -> ``run``), which force stamp a control instant waits for,
+run is in (``graph`` -> ``settle`` -> (paced: ``arm`` ->) ``run``), which force stamp a control instant waits for,
 which commands are late, unexpected or non-finite, when the 0 N fallback applies, when the run
 ends. The node injects the wall clock and the effects (stepping and publishing the plant,
 counting diagnostics, reporting an error), so the protocol is tested without ROS
@@ -101,10 +101,13 @@ class LockstepScheduler:
             return
         if self.phase == 'settle':
             if now - self.phase_started >= s.startup_settle_s:
-                self.phase = 'run'
+                self.phase = 'arm' if s.mode == 'paced' else 'run'
                 self.started_wall = self.last_force_wall = now
                 self._publish_initial()
                 self._after_publish()
+            return
+        if self.phase == 'arm':
+            self._arm(now)
             return
         if s.mode == 'paced':
             self._paced(now)
@@ -196,6 +199,24 @@ class LockstepScheduler:
             if self.step >= self.settings.last_step:
                 break
         self._after_publish()
+
+    def _arm(self, now):
+        """Paced: the wall clock of the run starts once the loop has answered the initial state.
+
+        The first pass through the graph pays its first-time costs (caches, the first message on
+        each link: 2-5 ms measured); a real rig arms once its controller is live, so those are not
+        counted as late commands of the run's first steps. Only the start waits: from then on no
+        force is ever waited for. No answer within ``actuator_timeout_s``: the clock starts anyway
+        (counted as an actuator timeout), and the missing forces are late commands as always.
+        """
+        s = self.settings
+        if self.latest_force[0] is None:
+            if now - self.started_wall < s.actuator_timeout_s:
+                return
+            self._count('actuator_timeouts', f'paced: no force for the initial state within actuator_timeout_s='
+                                             f'{s.actuator_timeout_s:g} s: the wall clock starts without it', log_every=1)
+        self.phase = 'run'
+        self.started_wall = now
 
     def _paced(self, now):
         s = self.settings

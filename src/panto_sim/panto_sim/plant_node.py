@@ -32,7 +32,10 @@ Lock-step protocol (``mode: lockstep``, the reference mode; m = ``control_period
 
 ``mode: paced``: the plant steps on the wall clock at ``real_time_factor`` (to the control instant
 nearest to it, see lockstep.LockstepScheduler._paced) and uses the latest force received; a control
-instant whose force has not arrived when the step is due is a late command.
+instant whose force has not arrived when the step is due is a late command. The run's wall clock
+starts once the loop has answered the initial state (or after ``actuator_timeout_s`` without it):
+the graph's first pass pays its first-time costs before the pantograph moves, as a rig arms once its
+controller is live; from then on no force is waited for.
 A numerical blow-up (PlantDivergedError) ends the run with one error line and exit status 1.
 """
 import dataclasses

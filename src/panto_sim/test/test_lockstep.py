@@ -185,9 +185,42 @@ def test_waiting_for_the_graph_is_lockstep_only_unless_the_recorder_is_awaited()
     assert Harness(mode='lockstep', wait_for_graph=True).scheduler.phase == 'graph'
 
 
-def test_paced_steps_on_the_wall_clock_with_the_latest_force_and_counts_late_instants():
-    h = Harness(mode='paced', control_period_steps=2, last_step=10, real_time_factor=2.0)
+def test_paced_arms_on_the_answer_to_the_initial_state_then_never_waits():
+    h = Harness(mode='paced', control_period_steps=2, last_step=10, real_time_factor=1.0, actuator_timeout_s=5.0)
     h.start()
+    assert h.initial_published == 1 and h.scheduler.phase == 'arm'
+    h.now += 3.0                                      # the first pass through the graph is slow: no step yet
+    h.scheduler.tick()
+    assert h.commands == [] and h.counts == {}
+    h.answer(0, 2.0)
+    h.scheduler.tick()                                # the wall clock of the run starts at this tick
+    assert h.scheduler.phase == 'run' and h.scheduler.started_wall == h.now and h.commands == []
+    h.now += 0.5                                      # one control period: steps 0 and 1 with the answer
+    h.scheduler.tick()
+    assert h.commands == [2.0, 2.0] and h.counts == {}
+    h.now += 1.0                                      # instants 2 and 4 unanswered: late, never waited for
+    h.scheduler.tick()
+    assert h.commands == [2.0] * 6 and h.counts == {'late_commands': 2}
+
+
+def test_paced_without_an_answer_starts_after_actuator_timeout_s_and_counts_it():
+    h = Harness(mode='paced', control_period_steps=2, last_step=10, real_time_factor=1.0, actuator_timeout_s=5.0)
+    h.start()
+    h.now += 4.75
+    h.scheduler.tick()
+    assert h.scheduler.phase == 'arm'
+    h.now += 0.25
+    h.scheduler.tick()
+    assert h.scheduler.phase == 'run' and h.counts == {'actuator_timeouts': 1}
+    assert h.logged[0][1].startswith('paced: no force for the initial state within actuator_timeout_s=5 s')
+
+
+def test_paced_steps_on_the_wall_clock_with_the_latest_force_and_counts_late_instants():
+    h = Harness(mode='paced', control_period_steps=2, last_step=10, real_time_factor=2.0, actuator_timeout_s=0.25)
+    h.start()
+    h.now += 0.25                                     # no answer to the initial state: the clock starts anyway
+    h.scheduler.tick()
+    del h.counts['actuator_timeouts'], h.logged[0]
     assert h.scheduler.awaiting is None and h.commands == []
     h.now += 0.5                                      # 0.5 s wall = 1 s simulated = 4 steps due
     h.scheduler.tick()
@@ -214,8 +247,9 @@ def test_paced_ticks_with_jitter_take_one_control_period_each_and_an_answered_lo
     # (int(periods)) takes no step on every early tick: this test then fails.
     h = Harness(mode='paced', control_period_steps=2, last_step=40, real_time_factor=1.0)
     h.start()                                         # control period: 2 steps = 0.5 s wall
-    start = h.now
     h.answer(0, 0.0)                                  # the initial state's force
+    h.scheduler.tick()                                # arms: the run's clock starts
+    start = h.now
     for instant in range(1, 21):
         h.now = start + 0.5 * instant + (jitter_s if instant % 2 else -jitter_s)
         h.scheduler.tick()
