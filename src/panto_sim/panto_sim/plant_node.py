@@ -295,6 +295,12 @@ class PlantNode(Node):
                 return
         self.latency.force_arrived(t_ns, time.perf_counter())
         self.scheduler.on_force(t_ns, force)
+        # A batch of latencies (~0.2 ms to lay out 100 names) goes out here, when a force has closed
+        # the loop: in paced mode the slack before the next step follows, while after the state's
+        # publish it would delay the chain that state starts (in a composed process, by its whole cost).
+        batch = self.latency.due_batch()
+        if batch is not None:
+            self._publish_latency_batch(*batch)
 
     def _step_plant(self, command_N):
         """One plant step with ``command_N`` through the actuator model, published; False if the plant diverged."""
@@ -318,9 +324,6 @@ class PlantNode(Node):
         state = self._state_codec.encode(t_ns, out.pantograph_displacement_m, out.pantograph_velocity_m_per_s)
         self.latency.published(k, time.perf_counter())     # the loop latency starts at this publish
         pub[topics.PANTOGRAPH_STATE].publish(state)
-        batch = self.latency.due_batch()
-        if batch is not None:
-            self._publish_latency_batch(*batch)
         self.sim_clock.advance(t_ns)
         pub[topics.CLOCK].publish(self._clock_codec.encode(t_ns))
         # The outputs nobody in the loop reads are built only while someone (the recorder's feed,
