@@ -6,6 +6,7 @@ the model is discretised. Every value is checked on construction and a bad one r
 :class:`~panto_msgs_py.errors.PantoInputError` naming it and its allowed range.
 """
 import dataclasses
+import importlib.util
 import math
 
 from panto_msgs_py.config import load_yaml_mapping, reject_unknown_keys, resolve_named_file
@@ -168,6 +169,13 @@ def mesh_warning(scenario):
             f'4.5 % (each slide of the window): treat it as experimental')
 
 
+#: How a step's passes over the whole mesh run: 'blas' numpy and BLAS calls (newmark.py, banded.py);
+#: 'numba' compiled loops (compiled.py, numba's on-disk cache), equal to 'blas' to round-off.
+KERNELS = ('blas', 'numba')
+NUMBA_MISSING = ("kernel='numba' needs numba, which is not installed: .venv/bin/pip install -r requirements.txt "
+                 "-c constraints.txt (they pin numba and llvmlite), or use kernel='blas'")
+
+
 @dataclasses.dataclass(frozen=True)
 class PlantScenario:
     """How the plant is built and run: spans, speed, discretisation, contact-wire unevenness."""
@@ -186,6 +194,7 @@ class PlantScenario:
     # mesh up to WINDOW_MESH_VALID_SPANS (18) spans; on 100 spans sigma differs by up to 3 % (plant.py).
     mesh: str = 'full'
     window_spans: int = 10
+    kernel: str = 'blas'                    # KERNELS: 'numba' compiles the step's whole-mesh passes (compiled.py)
 
     def __post_init__(self):
         if self.mesh not in MESH_KINDS:
@@ -207,6 +216,10 @@ class PlantScenario:
             raise PantoInputError('unevenness wavelength must be > 0 m when the amplitude is > 0')
         gamma = _number('newmark_gamma', self.newmark_gamma, 0.5, 1.0)
         _number('newmark_beta', self.newmark_beta, 0.25 * (gamma + 0.5) ** 2, 0.5)
+        if self.kernel not in KERNELS:
+            raise PantoInputError(f'kernel={self.kernel!r} must be one of {", ".join(KERNELS)}')
+        if self.kernel == 'numba' and importlib.util.find_spec('numba') is None:    # found, not imported (0.3 s)
+            raise PantoInputError(NUMBA_MISSING)
 
     @property
     def speed_m_per_s(self):

@@ -71,8 +71,9 @@ from scipy.linalg.blas import daxpy as _daxpy, dgemv as _dgemv
 
 from panto_msgs_py.errors import PantoInputError
 from panto_sim.catenary import DOFS_PER_NODE, Catenary, hermite_shape, hermite_shape_slope
+from panto_sim.compiled import NEWMARK_BY_KERNEL
 from panto_sim.contact import ActiveSetNotSettled, ContactSolver
-from panto_sim.newmark import CatenaryNewmark, NewmarkCoefficients, PantographNewmark
+from panto_sim.newmark import NewmarkCoefficients, PantographNewmark
 
 
 class PlantDivergedError(RuntimeError):
@@ -133,8 +134,8 @@ class MeshSection:
         self.open_ends = open_ends
         self.catenary = catenary = Catenary(line, plant.mesh_spans, scenario.element_length_m, open_ends)
         alpha, beta_r = line.rayleigh_coefficients()
-        self.catenary_newmark = CatenaryNewmark(catenary.K, catenary.M, alpha, beta_r, plant.newmark,
-                                                catenary.boundary_damping)
+        self.catenary_newmark = NEWMARK_BY_KERNEL[scenario.kernel](catenary.K, catenary.M, alpha, beta_r,
+                                                                   plant.newmark, catenary.boundary_damping)
         self.dropper_tension0 = catenary.static.dropper_tension_N
         self.contact = ContactSolver(catenary, self.catenary_newmark.factor, plant.kc, plant.kd)
         self.dropper_dofs = np.concatenate([catenary.dropper_mw, catenary.dropper_cw])   # one gather for both ends
