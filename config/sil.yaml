@@ -41,6 +41,7 @@ plant:
     allow_supercritical: false
     mesh: full
     window_spans: 10
+    kernel: blas
     analysis_spans: 2
 sensors:
   ros__parameters:

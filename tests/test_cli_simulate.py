@@ -57,6 +57,7 @@ def test_python_api_prints_the_same_sigma_as_simulate(tool):
     (['--unevenness', '0.01'], "panto simulate: error: argument --unevenness: '0.01' must be AMPLITUDE_M,WAVELENGTH_M, "
                                'e.g. 0.01,24'),
     (['--pantograph', 'missing.yaml'], "panto simulate: error: pantograph file 'missing.yaml' does not exist"),
+    (['--kernel', 'fast'], "panto simulate: error: kernel='fast' must be one of blas, numba"),
 ])
 def test_bad_input_is_one_line_and_exit_2(tool, args, message):
     completed = tool('panto', 'simulate', '--spans', '3', '--no-plot', *args)

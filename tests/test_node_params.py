@@ -1,5 +1,6 @@
 """Node parameters: config/sil.yaml matches the schemas; bad values are refused with one line, exit 2."""
 import dataclasses
+import logging
 import os
 import subprocess
 import sys
@@ -15,7 +16,8 @@ from panto_sim.workbench import Scenario
 from panto_sim.workbench.design import catenary_stiffness
 from panto_msgs_py.param_overrides import SCENARIO_PARAMETER_NAMES
 from panto_msgs_py.param_schema import from_mapping, load_parameters, parameter_specs, yaml_keys_match
-from panto_sim.plant_node import PlantParameters
+from panto_sim.compiled import CompiledCatenaryNewmark
+from panto_sim.plant_node import PlantParameters, build_plant
 from panto_sim.sensor_node import SensorParameters
 
 SIL = REPO / 'config' / 'sil.yaml'
@@ -57,6 +59,8 @@ def _run(script, *ros_args):
      'plant: error: speed=300 is an integer, expected a float: write 300.0'),
     ('panto-plant', ['-p', 'mode:=fast'],
      "plant: error: mode='fast' is not allowed: choose one of lockstep, paced"),
+    ('panto-plant', ['-p', 'kernel:=fast'],
+     "plant: error: kernel='fast' is not allowed: choose one of blas, numba"),
     ('panto-sensors', ['-p', 'sensor_noise_std:=-1.0'],
      'sensors: error: sensor_noise_std=-1.0 m is outside the allowed range [0, 1] m'),
     ('panto-controller', ['-p', 'stale_after_periods:=1'],
@@ -190,3 +194,11 @@ def test_misspelled_node_in_a_p_override_is_refused(capsys):
     status = run_node(PlantNode, ['panto-plant', '--ros-args', '-p', 'plnat:speed:=300.0'], prog='plant')
     assert status == 2
     assert capsys.readouterr().err.strip().endswith("did you mean 'plant'?")
+
+
+@pytest.mark.parametrize('kernel', ['blas', 'numba'])
+def test_the_plant_nodes_kernel_parameter_builds_that_kernel(kernel):
+    parameters = dataclasses.replace(from_mapping(PlantParameters, {}), spans=3, kernel=kernel)
+    plant = build_plant(parameters, log=logging.getLogger('test_node_params'))
+    assert plant.scenario.kernel == kernel
+    assert isinstance(plant.catenary_newmark, CompiledCatenaryNewmark) == (kernel == 'numba')

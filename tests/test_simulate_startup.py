@@ -85,7 +85,8 @@ def test_the_table_comes_first_and_the_plot_at_the_end(tool, tmp_path):
 # every module a passive run must not load: the H-infinity synthesis (cvxpy), the figures
 # (matplotlib), the stiffness fit (scipy.optimize: the stored fit is read) and scipy.signal (the
 # 0-20 Hz band is panto_sim.butterworth; scipy.signal would load scipy.optimize and scipy.stats too)
-HEAVY = ('cvxpy', 'matplotlib', 'scipy.optimize', 'scipy.signal', 'scipy.stats')
+# and numba (the compiled plant kernel, --kernel numba only)
+HEAVY = ('cvxpy', 'matplotlib', 'scipy.optimize', 'scipy.signal', 'scipy.stats', 'numba')
 PROBE = """
 import contextlib, io, json, sys
 import panto_sim.workbench.design as design
@@ -113,3 +114,12 @@ def test_a_passive_simulate_loads_no_synthesis_no_figures_no_fit(tmp_path):
     assert probe['statistics']['estimator'] is False and probe['statistics']['std_N'] > 0.0
     # the stored Eq. (9) fit of the line (config/stiffness/, its digest matches): its k_bar, not a new fit
     assert probe['statistics']['catenary_stiffness_N_per_m'] == pytest.approx(4274.01, abs=0.01)
+
+
+def test_kernel_numba_loads_numba_and_gives_the_blas_statistics_to_round_off(tmp_path):
+    blas = _probe('--speed', '320', '--spans', '4', '--json', cwd=tmp_path)
+    compiled = _probe('--speed', '320', '--spans', '4', '--json', '--kernel', 'numba', cwd=tmp_path)
+    assert compiled['code'] == 0 and compiled['loaded'] == ['numba']
+    # round-off of the compiled loops (test_compiled_kernel: 1e-13 of the peak force over a run)
+    for key in ('mean_force_N', 'std_N', 'actual_max_N', 'actual_min_N', 'max_uplift_at_support_mm'):
+        assert compiled['statistics'][key] == pytest.approx(blas['statistics'][key], rel=1e-9, abs=1e-9), key

@@ -60,7 +60,7 @@ from panto_sim.faults import ActuatorFaults
 from panto_sim.lockstep import LockstepScheduler, LockstepSettings, last_step
 from panto_sim.loop_latency import LoopLatency
 from panto_sim.metrics import central_section, en50318_statistics
-from panto_sim.params import MESH_KINDS, PlantScenario, check_speed_against_wave_speed, load_line, mesh_warning
+from panto_sim.params import KERNELS, MESH_KINDS, PlantScenario, check_speed_against_wave_speed, load_line, mesh_warning
 from panto_sim.plant import Plant, PlantDivergedError
 from panto_sim.resources import check_run_memory, estimate_run_bytes, run_size
 
@@ -118,6 +118,9 @@ class PlantParameters(ScenarioParameters, FaultsParameters, RecordFeedParameters
                                                 'with the pantograph', choices=MESH_KINDS, read_only=True)
     window_spans: int = param_field(PlantScenario.window_spans, 'spans of the travelling window (mesh window)', '',
                                     3, 400, read_only=True)
+    kernel: str = param_field(PlantScenario.kernel, "the step's passes over the whole mesh: blas (numpy/BLAS calls) "
+                                                    'or numba (compiled loops, equal to round-off)', choices=KERNELS,
+                              read_only=True)
 
 
 def build_plant(p, log):
@@ -125,7 +128,7 @@ def build_plant(p, log):
     scenario = PlantScenario(speed_kmh=p.speed, spans=p.spans, dt_s=p.dt, element_length_m=p.element_length,
                              unevenness_amplitude_m=p.unevenness_amplitude,
                              unevenness_wavelength_m=p.unevenness_wavelength, mesh=p.mesh,
-                             window_spans=p.window_spans)
+                             window_spans=p.window_spans, kernel=p.kernel)
     line, pantograph = load_line(p.line), load_pantograph(p.pantograph)
     steps, dofs, supports = run_size(line, scenario)
     check_run_memory(estimate_run_bytes(steps, dofs, pantograph.mass_count, supports),

@@ -112,6 +112,9 @@ def add_scenario_arguments(parser):
                         help='mesh the whole line, or only --window-spans spans that travel with the pantograph')
     parser.add_argument('--window-spans', type=_whole_number, default=defaults.window_spans,
                         help='spans of the travelling window (--mesh window)')
+    parser.add_argument('--kernel', default=defaults.kernel, metavar='blas|numba',
+                        help="the plant step's passes over the whole mesh: numpy/BLAS calls, or compiled loops "
+                             '(numba: equal to round-off, ~0.4 s more start-up, ~1 s more on the very first run)')
     parser.add_argument('--presag-per-mille', type=_float, default=None,
                         help='override the line file contact-wire pre-sag (1/1000 of the span)')
     parser.add_argument('--analysis-spans', type=_whole_number, default=defaults.analysis_spans,
@@ -150,7 +153,7 @@ def scenario_from_arguments(args):
     """The :class:`Scenario` of ``panto simulate``'s flags (validated: one line on a bad value)."""
     return Scenario(line=args.line, pantograph=args.pantograph, speed_kmh=args.speed, spans=args.spans,
                     dt_s=args.dt, element_length_m=args.element_length, mesh=args.mesh,
-                    window_spans=args.window_spans, unevenness=args.unevenness,
+                    window_spans=args.window_spans, kernel=args.kernel, unevenness=args.unevenness,
                     presag_per_mille=args.presag_per_mille, seed=args.seed, control=args.control,
                     threshold=args.threshold, control_period_steps=args.control_period_steps, actuator=args.actuator,
                     controller=args.controller,

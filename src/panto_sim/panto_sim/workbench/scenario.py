@@ -75,6 +75,7 @@ class Scenario:
     element_length_m: float = DEFAULT_ELEMENT_LENGTH_M
     mesh: str = PlantScenario.mesh                    # full | window (window_spans spans travelling with the pantograph)
     window_spans: int = PlantScenario.window_spans
+    kernel: str = PlantScenario.kernel                # blas | numba (the step's whole-mesh passes compiled)
     unevenness: typing.Optional[tuple] = None         # (amplitude A m, wavelength m) of Eq. (26)
     presag_per_mille: typing.Optional[float] = None   # overrides the line file's contact-wire pre-sag
     seed: int = 0                                     # sensor noise: first child of SeedSequence(seed)
@@ -163,7 +164,8 @@ class Scenario:
         amplitude, wavelength = self.unevenness if self.unevenness else (0.0, 0.0)
         return PlantScenario(speed_kmh=self.speed_kmh, spans=self.spans, dt_s=self.dt_s,
                              element_length_m=self.element_length_m, unevenness_amplitude_m=amplitude,
-                             unevenness_wavelength_m=wavelength, mesh=self.mesh, window_spans=self.window_spans)
+                             unevenness_wavelength_m=wavelength, mesh=self.mesh, window_spans=self.window_spans,
+                             kernel=self.kernel)
 
     @property
     def control_dt_s(self):
@@ -213,6 +215,7 @@ class Scenario:
             speed_kmh=p.get('speed', DEFAULT_SPEED_KMH), spans=p.get('spans', DEFAULT_SPANS),
             dt_s=p.get('dt', DEFAULT_DT_S), element_length_m=p.get('element_length', DEFAULT_ELEMENT_LENGTH_M),
             mesh=p.get('mesh', PlantScenario.mesh), window_spans=p.get('window_spans', PlantScenario.window_spans),
+            kernel=p.get('kernel', PlantScenario.kernel),
             unevenness=(amplitude, wavelength) if amplitude > 0.0 else None,
             seed=p.get('seed', 0), control=bool(p.get('control', True)), threshold=threshold,
             controller=p.get('controller', DEFAULT_CONTROLLER),
