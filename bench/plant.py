@@ -1,4 +1,4 @@
-"""Benchmark of the plant's hot path: wall time per step and real-time factor, full mesh and travelling window, per kernel.
+"""Benchmark of the plant's hot path: time per step and real-time factor, full mesh and window, per kernel.
 
 Beijing-Tianjin, 0.5 m elements, dt = 1 ms, at 280/320/360 km/h (issue 11 target: at most 0.1 ms
 per step on 12 spans on a 2-core machine), on 12 and 100 spans, with the full mesh and with the

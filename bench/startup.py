@@ -30,6 +30,7 @@ CASES = {
     'passive-estimator': ['--json', '--estimator', 'on'],
     'passive-table-plot': [],                     # the table, then the default PNG (matplotlib)
     'active': ['--json', '--control', 'on'],     # the gain synthesised now (cvxpy)
+    'passive-numba': ['--json', '--kernel', 'numba'],   # the compiled plant kernel: numba's import, cached kernels
 }
 
 

@@ -6,8 +6,10 @@ unit-triangular banded sweeps (BLAS dtbsv, diag='U') and one vector scaling by D
 right-hand side. A triangular sweep is latency-bound (each row waits for the one before), and
 dpbtrs's sweeps divide by the pivot in every row: without the divisions the solve takes 48 us
 instead of 72 us (n = 4608, half-bandwidth 5), the same to round-off (a few ulps). The rest of
-those 48 us is OpenBLAS's per-row call of its dot/axpy kernel; a compiled loop that keeps the last
-rows in registers does a sweep in 9-11 us (measured with numba), but numba costs 0.2 s to import.
+those 48 us is OpenBLAS's per-row call of its dot/axpy kernel. PlantScenario.kernel 'numba'
+(compiled.py) does the sweeps as compiled loops that keep the last five rows in registers, fused
+with the right-hand side: the whole free response in 20-24 us (``compiled.CompiledBandedFactor``
+solves with this factor's unit_factor and inverse_pivots_squared).
 
 A point load's response decays geometrically along the line (K_eff is dominated by its local mass
 term), so loads on a few DOFs are solved (LAPACK dpbtrs, several right-hand sides) on a window of

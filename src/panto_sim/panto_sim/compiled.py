@@ -15,10 +15,13 @@ banded.py); here it is two compiled loops, equal to the BLAS path to round-off:
 * ``_update_rates``: the Newmark update of velocity and acceleration (Bathe 9.2.4), one pass.
 
 The loops assume a half-bandwidth of at most 5 (the catenary's: 4 DOFs a node, beam elements).
-They are compiled by numba with its on-disk cache (cache=True: a first run compiles, ~1-2 s, and
-writes the cache next to this file; later processes load it). Sums are formed in another order
-than BLAS's and multiply-adds may fuse (fastmath 'contract'), so results differ from the 'blas'
-kernel by round-off (a few ulps of the correction to the predictor per step; test_compiled_kernel).
+They are compiled by numba with its on-disk cache (cache=True: the first run compiles them in
+0.9-1.2 s and writes the cache next to this file, in __pycache__; a later process imports numba,
+0.15-0.22 s, and loads them, 0.2-0.3 s, +105 MB of RSS). On 12 spans the step then takes
+0.070-0.081 ms of CPU instead of 0.118-0.133 (plant.py's docstring, bench/plant.py). Sums are
+formed in another order than BLAS's and multiply-adds may fuse (fastmath 'contract'), so results
+differ from the 'blas' kernel by round-off (a few ulps of the correction to the predictor per
+step; over a 400-step run 1e-13 of the peak contact force, test_compiled_kernel).
 """
 import functools
 import typing
@@ -189,7 +192,7 @@ class CompiledCatenaryNewmark(CatenaryNewmark):
         self._rates = np.array([c.a0, c.a1, c.a2, c.a3, c.a4, c.a5])
 
     def free_response(self, y, out):
-        """u_free = K_eff^{-1} r(y) for the contiguous stacked state ``y``, into the n-vector ``out`` (one compiled call)."""
+        """u_free = K_eff^{-1} r(y) of the contiguous stacked state ``y`` into the n-vector ``out``: one compiled call."""
         compiled = self.compiled_factor
         self._kernels.newmark_solve(y, self._no_load, self._coefficients, self._stiffness_band, compiled.unit,
                                     compiled.inverse_pivots_squared, *self._dashpots, out)

@@ -48,19 +48,21 @@ behind, -1.1 %.
 
 The plant holds parameters and caches only; ``initial_state()`` returns the static state and
 ``step(state, u)`` a new state and the outputs. What bounds a step (12 spans, 4608 DOFs,
-bench/plant.py on this 2-core machine: 0.12-0.14 ms CPU per step at 280-360 km/h, against
-0.19-0.21 ms for the previous step measured back to back): about 80 us are BLAS passes over the
-whole mesh, the other 40-55 us small calls. The banded solve is 48 us (two unit-diagonal dtbsv
-sweeps without divisions, banded.py): a sweep is latency-bound, each row waits for the one
-before, and OpenBLAS calls its 5-term dot/axpy kernel once per row (~5 ns). The right-hand side
-is 17 us (the predictor, a dgemm on the state, and the product with K alone, newmark.py), the
-velocity/acceleration update 9.5 us (dgemm + dger), plus three vector passes. The active set
-costs 3 us without slack droppers and 11-15 us with 1-3 of them (most steps at 280-360 km/h),
-the contact element's cached columns ~5 us per step amortised, and the remaining ~25 numpy and
-BLAS calls on small arrays 0.3-1 us each. A compiled sweep that keeps the last five rows in
-registers takes 9-11 us instead of 23 us (measured with numba, same results to round-off), but
-importing numba and loading its cached kernel costs 0.4-0.7 s per process (1 s to compile the
-first time), more than it saves on a 6000-step run, so the step stays on numpy and BLAS.
+bench/plant.py on this 2-core machine, CPU per step at 280-360 km/h). With PlantScenario.kernel
+'blas' (the default) 0.118-0.133 ms: about 80 us are BLAS passes over the whole mesh. The banded
+solve is 48 us (two unit-diagonal dtbsv sweeps without divisions, banded.py): a sweep is
+latency-bound, each row waits for the one before, and OpenBLAS calls its 5-term dot/axpy kernel
+once per row (~5 ns). The right-hand side is 17 us (the predictor, a dgemm on the state, and the
+product with K alone, newmark.py), the velocity/acceleration update 9.5 us (dgemm + dger), plus
+three vector passes. With kernel 'numba' (compiled.py) 0.070-0.081 ms: the same passes are two
+compiled loops, the free response (predictor, product with K, both sweeps with the last five rows
+in registers, so a row waits for one multiply-add) 20-24 us and the rate update 3-4 us. The rest,
+45-55 us with either kernel, is small work: the active set costs 3 us without slack droppers and
+11-15 us with 1-3 of them (most steps at 280-360 km/h), the dropper tensions 2 us, the contact
+element's cached columns ~5 us per step amortised, and ~25 numpy and BLAS calls on small arrays
+0.3-1 us each. numba costs 0.35-0.5 s per process (its import 0.15-0.22 s, loading the cached
+kernels 0.2-0.3 s; the first run ever compiles them, 0.9-1.2 s) and ~105 MB of RSS: it pays from
+~8000 steps on, or where a step's latency counts (paced runs), so 'blas' stays the default.
 """
 import math
 import operator
@@ -325,9 +327,9 @@ class Plant:
         """Advance one step of ``dt`` with the force ``actuator_force_N`` on the last mass.
 
         The hot path of every run. Besides the passes over the whole mesh (the solve, the
-        right-hand side and the rate update: about 2/3 of the time, see the module docstring), it
-        works on Python floats for the scalars and calls numpy only on whole vectors or on small
-        cached matrices: every small numpy call costs 0.3-1 us.
+        right-hand side and the rate update: about 2/3 of the time with kernel 'blas', 1/3 with
+        'numba', see the module docstring), it works on Python floats for the scalars and calls
+        numpy only on whole vectors or on small cached matrices: every small numpy call costs 0.3-1 us.
         """
         force = float(actuator_force_N)
         if not math.isfinite(force):

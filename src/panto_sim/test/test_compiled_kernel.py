@@ -81,7 +81,8 @@ def test_compiled_free_response_and_rate_update_are_the_newmark_step(beijing_tia
     np.testing.assert_allclose(y_new[:n], expected, rtol=0, atol=1e-12 * np.abs(expected).max())
     section.catenary_newmark.update_rates(y, y_new)
     step = y_new[:n] - u
-    for got, want in ((y_new[n:2 * n], c.a1 * step - c.a4 * v - c.a5 * a), (y_new[2 * n:], c.a0 * step - c.a2 * v - c.a3 * a)):
+    for got, want in ((y_new[n:2 * n], c.a1 * step - c.a4 * v - c.a5 * a),
+                      (y_new[2 * n:], c.a0 * step - c.a2 * v - c.a3 * a)):
         np.testing.assert_allclose(got, want, rtol=0, atol=1e-12 * np.abs(want).max())
 
 
