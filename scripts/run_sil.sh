@@ -12,12 +12,13 @@
 #                      [--threshold on|off] [--seed N] [--mode lockstep|paced] [--rtf X] [--distance M]
 #                      [--control-period-steps M] [--catenary-stiffness N_PER_M] [--out runs/NAME.mcap] [--overwrite]
 #                      [--domain-id N] [--allow-supercritical] [--faults FILE] [--controller SPEC] [--json]
-#                      [--deploy processes|composed]
+#                      [--deploy processes|composed] [--kernel blas|numba]
 #   --controller SPEC: the controller node's plug-in (hinf, hinf-paper, lqr, pid, skyhook, scheduled,
 #                      passive, module:Class, path/to/file.py:Class or a panto.controllers entry point)
 #
 # --deploy composed: the four loop nodes in one process on one executor (panto-graph,
 # panto_sim.workbench.composed_node), same nodes, topics and parameters; the recorder stays its own process.
+# --kernel numba: the plant node's kernel parameter (compiled plant step, equal to round-off; needs numba).
 #
 # Bad flags: one line on stderr, exit 2. A node that dies before the plant finishes stops the run
 # with that node's exit status (a refused parameter is 2). Without --domain-id a ROS domain nobody
@@ -30,7 +31,7 @@ prog=run_sil.sh
 die() { echo "$prog: error: $*" >&2; exit 2; }
 
 line=beijing_tianjin speed=280 spans=12 pantograph=dsa380 control=on threshold=off seed=0 mode=lockstep rtf=1
-distance=0 period=1 deploy=processes out='' domain='' json=0 overwrite=0 stiffness='' supercritical=false faults='' controller=hinf
+distance=0 period=1 deploy=processes out='' domain='' json=0 overwrite=0 stiffness='' supercritical=false faults='' controller=hinf kernel=blas
 recorder_idle_s=1.0 recorder_drain_s=10   # the recorder stops 1 s after the last loop message; give up after 10 s
 while [ $# -gt 0 ]; do
   flag=$1
@@ -38,8 +39,8 @@ while [ $# -gt 0 ]; do
     --json) json=1; shift; continue ;;
     --overwrite) overwrite=1; shift; continue ;;
     --allow-supercritical) supercritical=true; shift; continue ;;
-    --help|-h) sed -n '2,26p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
-    --line|--speed|--spans|--pantograph|--control|--threshold|--seed|--mode|--rtf|--distance|--out|--domain-id|--control-period-steps|--catenary-stiffness|--deploy|--faults|--controller) ;;
+    --help|-h) sed -n '2,27p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
+    --line|--speed|--spans|--pantograph|--control|--threshold|--seed|--mode|--rtf|--distance|--out|--domain-id|--control-period-steps|--catenary-stiffness|--deploy|--faults|--controller|--kernel) ;;
     *) die "unknown flag '$flag' (see --help)" ;;
   esac
   [ $# -ge 2 ] || die "$flag needs a value"
@@ -49,12 +50,14 @@ while [ $# -gt 0 ]; do
     --control) control=$value ;; --threshold) threshold=$value ;; --seed) seed=$value ;; --mode) mode=$value ;;
     --rtf) rtf=$value ;; --distance) distance=$value ;; --out) out=$value ;; --domain-id) domain=$value ;;
     --control-period-steps) period=$value ;; --catenary-stiffness) stiffness=$value ;; --deploy) deploy=$value ;; --faults) faults=$value ;; --controller) controller=$value ;;
+    --kernel) kernel=$value ;;
   esac
 done
 case $control in on|off) ;; *) die "--control '$control' must be on or off" ;; esac
 case $threshold in on|off) ;; *) die "--threshold '$threshold' must be on or off" ;; esac
 case $mode in lockstep|paced) ;; *) die "--mode '$mode' must be lockstep or paced" ;; esac
 case $deploy in processes|composed) ;; *) die "--deploy '$deploy' must be processes or composed" ;; esac
+case $kernel in blas|numba) ;; *) die "--kernel '$kernel' must be blas or numba" ;; esac
 is_number() { [[ $1 =~ ^[0-9]+([.][0-9]*)?([eE][-+]?[0-9]+)?$ ]]; }
 is_int() { [[ $1 =~ ^[0-9]+$ ]]; }
 is_number "$speed" || die "--speed '$speed' is not a number (km/h)"
@@ -148,6 +151,7 @@ plant:
     distance_m: $(float "$distance")
     allow_supercritical: $supercritical
     faults_file: '$faults'
+    kernel: $kernel
 YAML
 if [ -n "$out" ]; then
   printf '    wait_for_recorder: true\n' >> "$tmp/flags.yaml"

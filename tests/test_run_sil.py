@@ -57,6 +57,7 @@ def test_table_output_and_passive_run():
     (['--control', 'maybe'], "run_sil.sh: error: --control 'maybe' must be on or off"),
     (['--speed', 'fast'], "run_sil.sh: error: --speed 'fast' is not a number (km/h)"),
     (['--domain-id', '150'], "run_sil.sh: error: --domain-id '150' must be a whole number in [0, 101]"),
+    (['--kernel', 'fast'], "run_sil.sh: error: --kernel 'fast' must be blas or numba"),
 ])
 def test_bad_flag_is_one_line_and_exit_2(flags, line):
     rc, out, err = _finish(_start(*flags), timeout=30)
