@@ -192,7 +192,7 @@ class CompiledCatenaryNewmark(CatenaryNewmark):
         self._rates = np.array([c.a0, c.a1, c.a2, c.a3, c.a4, c.a5])
 
     def free_response(self, y, out):
-        """u_free = K_eff^{-1} r(y) of the contiguous stacked state ``y`` into the n-vector ``out``: one compiled call."""
+        """u_free = K_eff^{-1} r(y) of the contiguous stacked state ``y`` into the n-vector ``out`` (one call)."""
         compiled = self.compiled_factor
         self._kernels.newmark_solve(y, self._no_load, self._coefficients, self._stiffness_band, compiled.unit,
                                     compiled.inverse_pivots_squared, *self._dashpots, out)
