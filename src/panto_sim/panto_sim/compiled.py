@@ -18,7 +18,7 @@ The loops assume a half-bandwidth of at most 5 (the catenary's: 4 DOFs a node, b
 They are compiled by numba with its on-disk cache (cache=True: the first run compiles them in
 0.9-1.2 s and writes the cache next to this file, in __pycache__; a later process imports numba,
 0.15-0.22 s, and loads them, 0.2-0.3 s, +105 MB of RSS). On 12 spans the step then takes
-0.070-0.081 ms of CPU instead of 0.118-0.133 (plant.py's docstring, bench/plant.py). Sums are
+0.069-0.081 ms of CPU instead of 0.118-0.139 (plant.py's docstring, bench/plant.py). Sums are
 formed in another order than BLAS's and multiply-adds may fuse (fastmath 'contract'), so results
 differ from the 'blas' kernel by round-off (a few ulps of the correction to the predictor per
 step; over a 400-step run 1e-13 of the peak contact force, test_compiled_kernel).

@@ -49,14 +49,14 @@ behind, -1.1 %.
 The plant holds parameters and caches only; ``initial_state()`` returns the static state and
 ``step(state, u)`` a new state and the outputs. What bounds a step (12 spans, 4608 DOFs,
 bench/plant.py on this 2-core machine, CPU per step at 280-360 km/h). With PlantScenario.kernel
-'blas' (the default) 0.118-0.133 ms: about 80 us are BLAS passes over the whole mesh. The banded
+'blas' (the default) 0.118-0.139 ms: about 80 us are BLAS passes over the whole mesh. The banded
 solve is 48 us (two unit-diagonal dtbsv sweeps without divisions, banded.py): a sweep is
 latency-bound, each row waits for the one before, and OpenBLAS calls its 5-term dot/axpy kernel
 once per row (~5 ns). The right-hand side is 17 us (the predictor, a dgemm on the state, and the
 product with K alone, newmark.py), the velocity/acceleration update 9.5 us (dgemm + dger), plus
-three vector passes. With kernel 'numba' (compiled.py) 0.070-0.081 ms: the same passes are two
+three vector passes. With kernel 'numba' (compiled.py) 0.069-0.081 ms: the same passes are two
 compiled loops, the free response (predictor, product with K, both sweeps with the last five rows
-in registers, so a row waits for one multiply-add) 20-24 us and the rate update 3-4 us. The rest,
+in registers, so a row waits for one multiply-add) 20-24 us and the rate update 3-5 us. The rest,
 45-55 us with either kernel, is small work: the active set costs 3 us without slack droppers and
 11-15 us with 1-3 of them (most steps at 280-360 km/h), the dropper tensions 2 us, the contact
 element's cached columns ~5 us per step amortised, and ~25 numpy and BLAS calls on small arrays
