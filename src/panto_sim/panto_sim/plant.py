@@ -183,14 +183,20 @@ class Plant:
         self._initial_penetration = self.uplift_force_N / self.kc
 
     # -- the meshed section -------------------------------------------------------------------
+    @property
+    def window_spans_behind(self):
+        """Whole spans of the window behind the one the pantograph rides in: (window_spans - 1) // 2, so the
+        longer part is ahead, where the precursor runs (faster than the train); the default 30-span window
+        has 14 behind and 15 ahead (the module docstring: both ends need them)."""
+        return (self.mesh_spans - 1) // 2
+
     def first_span_at(self, x):
-        """First span of the mesh while the contact point is at x: 0 for the full mesh; for a window the
-        pantograph rides in its ((window_spans - 1) // 2)-th span, so the longer part of the window is ahead,
-        where the precursor waves run (faster than the train)."""
+        """First span of the mesh while the contact point is at x: 0 for the full mesh; for a window
+        ``window_spans_behind`` spans before the pantograph's, within the line."""
         if self.mesh_spans == self.scenario.spans:
             return 0
         span_index = int(x // self.line.span_m)
-        return min(max(span_index - (self.mesh_spans - 1) // 2, 0), self.scenario.spans - self.mesh_spans)
+        return min(max(span_index - self.window_spans_behind, 0), self.scenario.spans - self.mesh_spans)
 
     def section(self, first_span):
         """The mesh with its solvers for a window starting at ``first_span`` (built once per kind of ends)."""
