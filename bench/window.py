@@ -5,7 +5,9 @@ For every line length and speed, runs the full mesh and the window over the whol
 of the full mesh, the window's error against it, and the CPU ms per step of each run. Acceptance
 (issue 11): sigma(F) within 0.5 %, every statistic within 1 %. The column "2-span sigma" is the
 largest |error| of sigma(F) over every 2-span window of the run away from the ends
-(metrics.span_windows): how much the figure would move if the section were elsewhere on the line.
+(metrics.span_windows): how much the figure would move if the section were elsewhere on the line;
+its largest values lie in the last ~10 spans, where the full mesh carries the front anchor's
+reflection and the window has not reached the anchor yet (plant.py's docstring, "Its limit").
 
     .venv/bin/python bench/window.py [--spans 100] [--speeds 280 320 360] [--window-spans 30 10] [--json]
 
@@ -40,6 +42,13 @@ def relative_error_percent(value, reference):
     return 100.0 * (value - reference) / abs(reference) if reference != 0.0 else value - reference
 
 
+def passes(errors, full):
+    """Issue 11's acceptance: sigma within 0.5 %, every other statistic within 1 %; a statistic that is 0 in
+    the full mesh (loss of contact on this line) must stay 0."""
+    return abs(errors['std_N']) <= 0.5 and all(
+        abs(errors[key]) <= (1.0 if full[key] != 0.0 else 1e-9) for key in STATISTIC_KEYS)
+
+
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--spans', type=int, nargs='+', default=[100])
@@ -67,7 +76,7 @@ def main():
                 rows.append({'spans': spans, 'speed_kmh': speed, 'window_spans': plant.mesh_spans,
                              'spans_behind': plant.window_spans_behind, 'full': {key: full[key] for key in STATISTIC_KEYS},
                              'error_percent': errors, 'worst': worst,
-                             'passes': abs(errors['std_N']) <= 0.5 and all(abs(errors[key]) <= 1.0 for key in STATISTIC_KEYS),
+                             'passes': passes(errors, full),
                              'two_span_sigma_max_error_percent': float(np.nanmax(np.abs(100.0 * (stds / full_stds - 1.0)))),
                              'full_cpu_ms_per_step': full_ms, 'window_cpu_ms_per_step': window_ms})
                 if not args.json:
@@ -82,12 +91,15 @@ def print_row(row, first):
               + ' | worst | 2-span sigma | passes | full CPU ms/step | window CPU ms/step |')
         print('|' + '---|' * (len(STATISTIC_KEYS) + 8))
     behind = row['spans_behind']
-    ahead = row['window_spans'] - 1 - behind
-    cells = ' | '.join(f"{row['full'][key]:.4g} ({row['error_percent'][key]:+.2f}{'' if key == 'loss_of_contact_percent' else ' %'})"
-                       for key in STATISTIC_KEYS)
-    print(f"| {row['spans']} | {row['speed_kmh']:.0f} | {row['window_spans']} ({behind}+1+{ahead}) | {cells} "
-          f"| {SHORT[row['worst']]} {row['error_percent'][row['worst']]:+.2f} % | {row['two_span_sigma_max_error_percent']:.2f} % "
-          f"| {'yes' if row['passes'] else 'NO'} | {row['full_cpu_ms_per_step']:.3f} | {row['window_cpu_ms_per_step']:.3f} |", flush=True)
+    layout = (f"{behind}+1+{row['window_spans'] - 1 - behind}" if row['window_spans'] < row['spans']
+              else 'the whole line')
+    cells = ' | '.join(f"{row['full'][key]:.4g} ({row['error_percent'][key]:+.2f}"
+                       f"{'' if key == 'loss_of_contact_percent' else ' %'})" for key in STATISTIC_KEYS)
+    worst = row['worst']
+    print(f"| {row['spans']} | {row['speed_kmh']:.0f} | {row['window_spans']} ({layout}) | {cells} "
+          f"| {SHORT[worst]} {row['error_percent'][worst]:+.2f} % | {row['two_span_sigma_max_error_percent']:.2f} % "
+          f"| {'yes' if row['passes'] else 'NO'} | {row['full_cpu_ms_per_step']:.3f} "
+          f"| {row['window_cpu_ms_per_step']:.3f} |", flush=True)
 
 
 if __name__ == '__main__':
