@@ -40,7 +40,7 @@ plant:
     startup_settle_s: 1.5
     allow_supercritical: false
     mesh: full
-    window_spans: 10
+    window_spans: 30
     analysis_spans: 2
 sensors:
   ros__parameters:

@@ -153,19 +153,31 @@ def load_line(name_or_path):
 
 
 MESH_KINDS = ('full', 'window')
-#: Longest line on which the travelling window meets issue 11's acceptance against the full mesh (sigma(F)
-#: within 0.5 %, every EN 50318 statistic within 1 %, at 280, 320 and 360 km/h; plant.py's docstring and
-#: test_plant_window). From 20 spans on it does not (20 spans, 280 km/h: actual minimum -2.2 %).
-WINDOW_MESH_VALID_SPANS = 18
+#: Longest line on which the travelling window (the default 30 spans: 14 behind the pantograph's span, 15
+#: ahead) is validated against the full mesh: issue 11's acceptance, sigma(F) within 0.5 % and every EN 50318
+#: statistic within 1 % at 280, 320 and 360 km/h, met on 36, 50, 100 and 200 spans (plant.py's docstring,
+#: bench/window.py); up to 30 spans the window is the full mesh.
+WINDOW_MESH_VALID_SPANS = 200
 
 
 def mesh_warning(scenario):
-    """One line when the travelling window is used beyond where it is validated, else None."""
-    if scenario.mesh != 'window' or scenario.window_spans >= scenario.spans or scenario.spans <= WINDOW_MESH_VALID_SPANS:
+    """One line when the travelling window is used beyond where it is validated, else None.
+
+    Validated: a window of at least the default spans (a longer one errs less: 23, 26, 30 spans give
+    1.2, 0.64, 0.41 % as the largest sigma error of a 2-span section on 100 spans at 320 km/h) on a line
+    of at most WINDOW_MESH_VALID_SPANS spans; a window covering the line is the full mesh.
+    """
+    if scenario.mesh != 'window' or scenario.window_spans >= scenario.spans:
         return None
-    return (f'mesh=window is validated against the full mesh up to {WINDOW_MESH_VALID_SPANS} spans (sigma(F) within '
-            f'0.5 %, EN 50318 statistics within 1 %); on 100 spans sigma(F) differs by up to 3 % and the minima by up to '
-            f'4.5 % (each slide of the window): treat it as experimental')
+    validated = PlantScenario.window_spans
+    if scenario.window_spans < validated:
+        return (f'mesh=window with window_spans={scenario.window_spans} is shorter than the {validated} spans validated '
+                f'against the full mesh (sigma(F) within 0.5 %, EN 50318 statistics within 1 %); a 10-span window '
+                f'differs by up to 3.6 % in sigma(F) and 6.7 % in the minima on 50-100 spans: treat it as experimental')
+    if scenario.spans > WINDOW_MESH_VALID_SPANS:
+        return (f'mesh=window is validated against the full mesh up to {WINDOW_MESH_VALID_SPANS} spans (sigma(F) within '
+                f'0.5 %, EN 50318 statistics within 1 %); {scenario.spans} spans are not checked')
+    return None
 
 
 @dataclasses.dataclass(frozen=True)
@@ -182,10 +194,11 @@ class PlantScenario:
     newmark_gamma: float = 0.5
     # 'full': the whole line is meshed. 'window': only window_spans spans around the pantograph, the
     # window sliding by whole spans with absorbing ends (plant.py), so a step costs the same on any
-    # line length; a window of at least ``spans`` spans is the full mesh. Validated against the full
-    # mesh up to WINDOW_MESH_VALID_SPANS (18) spans; on 100 spans sigma differs by up to 3 % (plant.py).
+    # line length; a window of at least ``spans`` spans is the full mesh. The default 30 spans is
+    # validated against the full mesh up to WINDOW_MESH_VALID_SPANS (200) spans; a shorter window is
+    # cheaper and less exact (10 spans: sigma off by up to 3.6 % on 50-100 spans, plant.py).
     mesh: str = 'full'
-    window_spans: int = 10
+    window_spans: int = 30
 
     def __post_init__(self):
         if self.mesh not in MESH_KINDS:

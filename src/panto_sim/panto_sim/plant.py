@@ -22,29 +22,51 @@ sqrt(T rho) of the wires beyond (catenary.Catenary.boundary_damping), which abso
 leaving it; at the anchors of the line the window ends as the line does. A window at least as long
 as the line is the full mesh, bit for bit.
 
-Its limit (measured against the full mesh, Beijing-Tianjin, DSA380, 10-span window: 4 spans behind
-the pantograph, 5 ahead; EN 50318 statistics of metrics.py on the two central spans). Up to 18 spans
-(params.WINDOW_MESH_VALID_SPANS) sigma(F) is within 0.2 % and every statistic within 0.4 % at 280, 320
-and 360 km/h; from 20 spans on it is not (20 spans, 280 km/h: actual minimum -2.2 %; 30 spans,
-320 km/h: sigma -1.9 %). On a 100-span line sigma differs by -0.9 / -3.0 / +0.9 % at 280 / 320 / 360
-km/h, the worst statistic by +4.5 / +4.4 / -2.8 % (the minima). The error comes from both ends,
-each with every slide, not from the absorbing dashpots between slides (a window that has not slid
-yet matches the full mesh to 0.05-0.5 N of force). Each end alone, at 320 km/h on 100 spans: the
-rear 4 spans behind with the front 45 ahead, sigma -3.1 %; the front 4 ahead with the rear 45
-behind, -1.1 %.
-- the front: the span entering at rest removes the precursor the full mesh carries there (about
-  3 mm, CW and MW in phase, ~35 m wavelength, 5 spans ahead at 320 km/h); the step launches a wave
-  back that reaches the pantograph at c + v within 1.5 spans of travel. A 12-span window given
-  the full mesh's state for each entering span cuts the force difference from 3.4 N to 0.45 N rms.
-  Guessing that state from what the window holds (d'Alembert continuation of the front
-  boundary's motion at c, at v or at the phase speed, its static extension, a copy of the last
-  span, a one-way driven ghost span) did not get below 2.3 N rms.
-- the rear: each slide cuts off the ringing wake (damping ratio 0.005); in the string picture the
-  dashpot then lacks the wake's forward-running half, a wave that runs at c to the pantograph.
-  More spans behind reduce it (9 behind and 5 ahead: sigma +0.2 %); a graded damping layer in the
-  2 rear spans (mass-proportional, 20 1/s at the end) brings the 100-span errors to -0.1 / +0.3 /
-  +0.7 % (worst statistic 2.5 %) but makes 20-30-span lines worse than without it (24 spans,
-  280 km/h: sigma +0.7 % -> +1.6 %), so it is not used.
+Its limit (measured against the full mesh, Beijing-Tianjin, DSA380, EN 50318 statistics of metrics.py
+on the two central spans, bench/window.py). The default window is 30 spans, 14 behind the
+pantograph's span and 15 ahead: up to 30 spans it is the full mesh; on 36 and 50 spans every statistic
+is within 0.005 % at 280, 320 and 360 km/h; on 100 spans sigma(F) within -0.06 / -0.02 / +0.01 % and
+the worst statistic -0.23 % (uplift) / -0.53 % (actual minimum) / -0.02 %; on 200 spans sigma within
+-0.07 / +0.42 / +0.07 %, the worst statistic +0.21 / -0.69 / -0.22 % (the minima): within
+issue 11's acceptance (0.5 %, 1 %) up to params.WINDOW_MESH_VALID_SPANS = 200. A step costs the same on
+any line, 0.28-0.31 ms CPU (bench/plant.py, 11525 DOFs) against 0.12-0.14 ms for the 12-span full
+mesh and 0.79-0.82 ms for the 100-span one: the 12-span step time is not reached, because both ends need many spans.
+The former 10-span window (4 behind, 5 ahead, the 12-span step time) is off by -0.87 / -2.95 / +0.86 %
+in sigma on 100 spans and up to 6.7 % in the minima on 50 spans (mesh_warning says so). What a window
+misses is what leaves it and would come back; at each slide:
+- ahead, the span entering at rest removes the precursor the full mesh carries there, and the step
+  launches a wave back to the pantograph. The precursor runs at c - v ahead and decays slowly at
+  320 km/h: support uplift 2.3 / 1.3 / 0.57 / 0.24 mm rms at 5 / 10 / 15 / 19 spans ahead (0.48 /
+  0.27 / 0.16 / 0.11 mm at 280, 1.37 / 0.40 / 0.12 / 0.03 mm at 360 km/h). 4 + 5, 5 + 9, 5 + 12 and
+  5 + 15 spans behind + ahead, 320 km/h, 100 spans: sigma -2.95 / +3.2 / -0.26 / -0.41 %.
+  Guessing the entering span's state from what the window holds (d'Alembert continuation of the
+  front boundary's motion, its static extension, a copy of the last span, a one-way driven ghost
+  span) did not help: the force still differed by 2.3 N rms or more, against 0.45 N with the full
+  mesh's state given.
+- behind, each slide cuts off the ringing wake (damping ratio 0.005: a wave lives for seconds); the
+  dashpot sends nothing forward where the wake beyond would send waves at c to the pantograph. 9
+  behind and 9 ahead: sigma +0.19 / +3.9 / +0.17 % (the front then dominates at 320 km/h). Both
+  long: 9 + 13 ahead (23 spans) meets the acceptance on 100 spans (worst 0.71 %) but not on 200
+  (320 km/h: sigma -1.26 %, statistical minimum +1.86 %); 12 + 13 meets it on 100 spans with
+  little margin (280 km/h: sigma -0.44 %, statistical minimum +0.88 %), 12 + 17 does not (280
+  km/h: actual minimum +1.10 %). The errors fall with the window, not smoothly: the largest sigma
+  error of a 2-span section on spans 20-57 of 100 spans at 320 km/h is 1.20 / 0.64 / 0.41 % with
+  9 + 13 / 12 + 13 / 14 + 15 spans.
+- a graded damping layer behind (mass-proportional, 20 1/s at the end over 2 spans) fixes neither:
+  with 4 + 5 it brought 100 spans to -0.08 / +0.26 / +0.66 % in sigma but made 24 spans worse
+  (280 km/h: +0.7 -> +1.6 %), with 9 + 13 it is no better (280 km/h: sigma -0.64 %, minimum
+  +1.31 %); with 4 + 12, 320 km/h: minimum -1.57 %. One at the front (12-span window) made it worse.
+- the line's anchors: the full meshes of 100 and 200 spans agree on spans 49-51 to 1e-3 % in every
+  statistic (the front anchor's reflection reaches only the last ~25 spans: 0.1-1.1 N rms of force
+  14-18 spans before the end), so the 100-span reference holds no physics a window could not carry
+  there. The product's own section moves, though: the central spans of a 200-span line against those
+  of a 100-span one differ by +0.21 / +0.14 / -0.32 % in sigma and up to 0.80 / 0.22 / 1.03 % in a
+  statistic (the start's transient and the rear anchor's echoes still reach 49 spans in), the size
+  of the window's remaining errors.
+Away from the central spans the match is looser: at 320 km/h on 100 spans the sigma of every 2-span
+section is within 0.41 % up to span 61, within 0.85 % on spans 62-87 and off by 1.1-1.6 % on the
+last 10 spans, where the full mesh carries the front anchor's reflection and the window does not
+reach the anchor yet (200 spans: within 0.85 % on spans 20-100, 1.5 % near the end).
 
 The plant holds parameters and caches only; ``initial_state()`` returns the static state and
 ``step(state, u)`` a new state and the outputs. What bounds a step (12 spans, 4608 DOFs,

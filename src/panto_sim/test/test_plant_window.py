@@ -11,36 +11,52 @@ from panto_sim.params import WINDOW_MESH_VALID_SPANS, PlantScenario, WireParamet
 from panto_sim.plant import Plant
 
 
-@pytest.mark.parametrize('speed_kmh', [280.0, 320.0, 360.0])
-def test_window_matches_the_full_mesh_on_sigma_and_every_en50318_statistic(beijing_tianjin, dsa380, speed_kmh):
-    # On the longest line for which it is declared valid (params.WINDOW_MESH_VALID_SPANS, 18 spans, past
-    # which mesh_warning speaks up) the default 10-span window slides eight times before and through the
-    # EN 50318 section (the two central spans). Tolerances: issue 11's acceptance, sigma within 0.5 %,
-    # every statistic within 1 %. Measured: sigma -0.17 %, worst statistic (stat_min) +0.36 % at
-    # 280 km/h, below 1e-3 % at 320 and 360 km/h; from 20 spans on the 280 km/h case fails (the actual
-    # minimum by -2.2 %: the disturbances of each slide, plant.py's docstring, have reached the section).
-    scenario = PlantScenario(speed_kmh=speed_kmh, spans=WINDOW_MESH_VALID_SPANS)
+def test_window_matches_the_full_mesh_on_sigma_and_every_en50318_statistic(beijing_tianjin, dsa380):
+    # The default 30-span window slides six times on a 36-span line, three of them before the EN 50318
+    # section (the two central spans) is reached. Tolerances: issue 11's acceptance, sigma within
+    # 0.5 %, every statistic within 1 %. 320 km/h is the hardest of 280-360 km/h (the precursor ahead
+    # decays slowest: plant.py's docstring). Measured: every statistic within 0.005 % (bench/window.py:
+    # within 0.5 / 1 % on 100 and 200 spans, too slow for a unit test). The former 10-span window fails
+    # here (sigma -0.98 %, statistical minimum +1.46 %), so the tolerances tell the two apart.
+    scenario = PlantScenario(speed_kmh=320.0, spans=36)
     full = run_figures(simulate(Plant(beijing_tianjin, dsa380, scenario)))
     windowed_plant = Plant(beijing_tianjin, dsa380, scenario.replace(mesh='window'))
     window = run_figures(simulate(windowed_plant))
-    assert windowed_plant.mesh_spans == 10
-    assert window['std_N'] == pytest.approx(full['std_N'], rel=5e-3)
-    for key in STATISTIC_KEYS:
-        if key == 'loss_of_contact_percent':
-            assert window[key] == pytest.approx(full[key], abs=1e-9)     # 0 % on this line (no loss of contact)
-        else:
-            assert window[key] == pytest.approx(full[key], rel=1e-2), key
-    # The window is really a different model (else the test above proves nothing): not bit-identical.
+    assert (windowed_plant.mesh_spans, windowed_plant.window_spans_behind) == (30, 14)
+
+    def within_acceptance(figures):
+        return abs(figures['std_N'] / full['std_N'] - 1.0) <= 5e-3 and all(
+            abs(figures[key] - full[key]) <= (1e-2 * abs(full[key]) if full[key] else 1e-9) for key in STATISTIC_KEYS)
+
+    assert within_acceptance(window), {key: (window[key], full[key]) for key in STATISTIC_KEYS}
+    # The window is really a different model (else the check above proves nothing): not bit-identical.
     assert window['std_N'] != full['std_N']
+    short = run_figures(simulate(Plant(beijing_tianjin, dsa380, scenario.replace(mesh='window', window_spans=10))))
+    assert not within_acceptance(short)
 
 
-def test_the_window_warns_beyond_the_line_length_it_is_validated_for():
+def test_the_window_warns_where_it_is_not_validated():
     valid = PlantScenario(spans=WINDOW_MESH_VALID_SPANS, mesh='window')
+    assert valid.window_spans == 30
     assert mesh_warning(valid) is None
     longer = valid.replace(spans=WINDOW_MESH_VALID_SPANS + 1)
     assert f'up to {WINDOW_MESH_VALID_SPANS} spans' in mesh_warning(longer)
     assert mesh_warning(longer.replace(mesh='full')) is None
     assert mesh_warning(longer.replace(window_spans=WINDOW_MESH_VALID_SPANS + 1)) is None     # covers the line
+    assert 'window_spans=10 is shorter than the 30 spans validated' in mesh_warning(valid.replace(spans=50, window_spans=10))
+    assert mesh_warning(valid.replace(spans=10, window_spans=10)) is None                        # covers the line
+
+
+@pytest.mark.parametrize('window_spans, behind', [(30, 14), (10, 4), (7, 3), (6, 2)])
+def test_the_window_keeps_its_longer_part_ahead(beijing_tianjin, dsa380, window_spans, behind):
+    # (window_spans - 1) // 2 whole spans behind the pantograph's span, the rest ahead, clamped to the line.
+    spans = 100
+    plant = Plant(beijing_tianjin, dsa380, PlantScenario(spans=spans, mesh='window', window_spans=window_spans))
+    span = beijing_tianjin.span_m
+    assert plant.window_spans_behind == behind
+    assert plant.first_span_at((50 + 0.3) * span) == 50 - behind
+    assert plant.first_span_at(0.5 * span) == 0                                   # at the start: the rear anchor
+    assert plant.first_span_at((spans - 0.5) * span) == spans - window_spans      # at the end: the front anchor
 
 
 def test_a_window_as_long_as_the_line_is_the_full_mesh_bit_for_bit(beijing_tianjin, dsa380):
@@ -52,11 +68,11 @@ def test_a_window_as_long_as_the_line_is_the_full_mesh_bit_for_bit(beijing_tianj
 
 
 def test_the_active_system_does_not_grow_with_the_line(beijing_tianjin, dsa380):
-    # Start mid-way along a 100-span line: the window has open ends on both sides and slides as the
-    # pantograph moves on; its DOF count is that of a 10-span mesh, whatever the line's length.
+    # Start mid-way along a 40- and a 100-span line: the window has open ends on both sides and slides
+    # as the pantograph moves on; its DOF count is that of a 30-span mesh, whatever the line's length.
     span = beijing_tianjin.span_m
     sizes = {}
-    for spans in (20, 100):
+    for spans in (40, 100):
         plant = Plant(beijing_tianjin, dsa380, PlantScenario(speed_kmh=360.0, spans=spans, mesh='window'),
                       start_position_m=(spans // 2 + 0.9) * span)
         state = plant.initial_state()
@@ -68,9 +84,9 @@ def test_the_active_system_does_not_grow_with_the_line(beijing_tianjin, dsa380):
         assert len(first_spans) >= 2
         assert len(outputs.support_uplift_m) == spans + 1                 # outputs still cover the whole line
         sizes[spans] = {section.catenary.dof_count for section in plant.sections.values()}
-    assert sizes[20] == sizes[100]
-    # Both ends open: every node's 4 DOFs are free; 10 spans of the 0.5 m mesh.
-    nodes = Catenary(beijing_tianjin, 10, 0.5).mesh.node_count
+    assert sizes[40] == sizes[100]
+    # Both ends open: every node's 4 DOFs are free; 30 spans of the 0.5 m mesh.
+    nodes = Catenary(beijing_tianjin, 30, 0.5).mesh.node_count
     assert sizes[100] == {4 * nodes}
 
 
