@@ -12,8 +12,8 @@ from panto_sim.plant import Plant
 
 
 def test_window_matches_the_full_mesh_on_sigma_and_every_en50318_statistic(beijing_tianjin, dsa380):
-    # The default 30-span window slides six times on a 36-span line, three of them before the EN 50318
-    # section (the two central spans) is reached. Tolerances: issue 11's acceptance, sigma within
+    # The default 30-span window slides six times on a 36-span line (as the pantograph enters spans
+    # 15-20), twice before the EN 50318 section (the two central spans, 17-19) and twice in it. Tolerances: issue 11's acceptance, sigma within
     # 0.5 %, every statistic within 1 %. 320 km/h is the hardest of 280-360 km/h (the precursor ahead
     # decays slowest: plant.py's docstring). Measured: every statistic within 0.005 % (bench/window.py:
     # within 0.5 / 1 % on 100 and 200 spans, too slow for a unit test). The former 10-span window fails
