@@ -2,7 +2,7 @@
 
 Beijing-Tianjin, 0.5 m elements, dt = 1 ms, at 280/320/360 km/h (issue 11 target: at most 0.1 ms
 per step on 12 spans on a 2-core machine), on 12 and 100 spans, with the full mesh and with the
-travelling window (PlantScenario mesh='window', the default 10 spans): the window's step costs the
+travelling window (PlantScenario mesh='window', the default 30 spans): the window's step costs the
 same on any line length; with each kernel (PlantScenario.kernel: 'blas' numpy/BLAS calls, 'numba' the
 compiled loops of compiled.py). Also times the parts of a step that grow with the mesh: the free
 response u_free (newmark.CatenaryNewmark.free_response), and for 'blas' its banded Cholesky solve
