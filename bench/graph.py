@@ -1,7 +1,7 @@
 """The SIL graph's real-time table (default), or its per-step overhead against the rclpy ring floor.
 
     .venv/bin/python bench/graph.py [--deploy composed processes] [--modes lockstep paced] [--rates 1 2]
-                                    [--rtf 1.0] [--spans 12] [--no-recorder] [--timing]
+                                    [--rtf 1.0] [--spans 12] [--kernel blas|numba] [--no-recorder] [--timing]
     .venv/bin/python bench/graph.py --ring-floor [--distance 300] [--executors events single] [--loops 2000]
                                     [--repeat 3] [--timing]
 
@@ -150,14 +150,14 @@ def load_average():
     return os.getloadavg()[0]
 
 
-def sil_run(deploy, mode, period, rtf, spans, recorder, out_dir, timing=False):
+def sil_run(deploy, mode, period, rtf, spans, recorder, out_dir, timing=False, kernel='blas'):
     """One run_sil.sh --json run; returns (summary, stderr, load average before it)."""
     env = dict(os.environ)
     env.setdefault('ROS_LOG_DIR', '/tmp/roslog_c')
     if timing:
         env['PANTO_TIMING'] = '1'
     flags = ['--deploy', deploy, '--mode', mode, '--rtf', repr(rtf), '--control-period-steps', str(period),
-             '--spans', str(spans), '--json']
+             '--spans', str(spans), '--kernel', kernel, '--json']
     if recorder:
         flags += ['--out', str(pathlib.Path(out_dir) / f'{deploy}_{mode}_{period}.mcap'), '--overwrite']
     load = load_average()
@@ -185,7 +185,7 @@ def deployment_table(args):
                 reference = None
                 for mode in sorted(args.modes, key=lambda m: m != 'lockstep'):   # lock-step first: sigma reference
                     summary, stderr, load = sil_run(deploy, mode, period, args.rtf, args.spans, not args.no_recorder,
-                                                    out_dir, args.timing)
+                                                    out_dir, args.timing, args.kernel)
                     if args.timing:
                         print('\n'.join(line for line in stderr.splitlines() if line.startswith('[timing]')))
                     sigma = summary['statistics']['std_N']
@@ -201,7 +201,7 @@ def deployment_table(args):
                     print(f'# {rows[-1]}', flush=True)
     hints = ' '.join(f'{k}={os.environ[k]}' for k in ('PANTO_CPU', 'PANTO_NICE', 'PANTO_RT_PRIORITY') if os.environ.get(k))
     print(f'scheduling: {hints or "ordinary (no PANTO_CPU / PANTO_NICE / PANTO_RT_PRIORITY)"}; recorder '
-          f'{"off" if args.no_recorder else "on"}; {args.spans} spans')
+          f'{"off" if args.no_recorder else "on"}; {args.spans} spans; plant kernel {args.kernel}')
     print(f'| deploy | mode | control | RTF | late % | p50 ms | p99 ms | max ms | latency samples | stale episodes | '
           f'sigma(F) N | vs lock-step % | load |')
     print('|---|---|---|---|---|---|---|---|---|---|---|---|---|')
@@ -221,6 +221,7 @@ def main():
     parser.add_argument('--rtf', type=float, default=1.0, help='paced real-time factor')
     parser.add_argument('--spans', type=int, default=12)
     parser.add_argument('--no-recorder', action='store_true', help='without --out (the README job records)')
+    parser.add_argument('--kernel', default='blas', choices=['blas', 'numba'], help="the plant's step kernel (PlantScenario.kernel)")
     parser.add_argument('--distance', type=float, default=300.0, help='m of line per graph run (300 km/h)')
     parser.add_argument('--executors', nargs='+', default=['events', 'single'], choices=['events', 'single'])
     parser.add_argument('--loops', type=int, default=2000)
