@@ -13,7 +13,13 @@ or one compiled loop). With 'numba' it prints what importing numba and loading i
 cost this process (the first run ever compiles them: ~1 s more).
 
     .venv/bin/python bench/plant.py [--spans 12 100] [--meshes full window] [--kernels blas numba] [--steps 3000]
-                                    [--repeat 1] [--json]
+                                    [--start-span S] [--repeat 1] [--json]
+
+--start-span S starts the pantograph in the middle of span S (default 0, the first span). On a line
+longer than the window the first 14 spans ride the window's start section (its rear end at the
+anchor); from span 14 on it rides the middle section, which slides every span and, from the second
+slide on, finds its contact elements built (contact.ContactSolver.keep_elements): --start-span 50
+times what most of a long line costs.
 
 --repeat N runs every case N times (a fresh plant each time) and reports the range of ms/step:
 on a shared machine single runs vary by 10-30 %. CPU ms/step (the process's CPU time, the best run)
@@ -47,6 +53,7 @@ def main():
     parser.add_argument('--kernels', nargs='+', default=list(KERNELS), choices=KERNELS)
     parser.add_argument('--speeds', type=float, nargs='+', default=[280.0, 320.0, 360.0])
     parser.add_argument('--steps', type=int, default=3000)
+    parser.add_argument('--start-span', type=int, default=0, help='span the pantograph starts in (its middle)')
     parser.add_argument('--repeat', type=int, default=1, help='runs per case; the table then shows min-max ms/step')
     parser.add_argument('--json', action='store_true')
     args = parser.parse_args()
@@ -62,7 +69,8 @@ def main():
         for _ in range(max(1, args.repeat)):
             build_start = time.perf_counter()
             plant = Plant(line, pantograph, PlantScenario(speed_kmh=speed, spans=spans, dt_s=1e-3,
-                                                          element_length_m=0.5, mesh=mesh, kernel=kernel))
+                                                          element_length_m=0.5, mesh=mesh, kernel=kernel),
+                          start_position_m=(args.start_span + 0.5) * line.span_m)
             state = plant.initial_state()
             build = time.perf_counter() - build_start
             steps = min(args.steps, plant.total_steps)

@@ -161,6 +161,18 @@ class ContactSolver:
         while len(self._element_cache) > self._element_cache_size:
             self._element_cache.popitem(last=False)
 
+    def keep_elements(self, count):
+        """Keep the data of at least ``count`` contact elements (plus two batches) instead of two batches.
+
+        For a travelling window's middle section (plant.MeshSection): the pantograph rides through the
+        same span of that mesh again after every slide, so its elements are built on the first pass
+        only (a batch costs ~0.6 ms, ~12 us a step amortised). Every pass enters that span at its first
+        element (a slide happens at the first step past a span boundary, which lies in that element
+        while a step moves less than an element), so the batches are the same ones, in the same order,
+        as a rebuild would make: the same data bit for bit.
+        """
+        self._element_cache_size = max(self._element_cache_size, count + 2 * ELEMENT_BATCH)
+
     def prebuild_elements(self, first, last):
         """Build the contact data of elements first..last now and keep all of them (a real-time run:
         no ~1 ms batch build on the loop's path every ELEMENT_BATCH elements). The batches are the

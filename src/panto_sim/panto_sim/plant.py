@@ -166,6 +166,8 @@ class MeshSection:
         self.support_gather = np.maximum(catenary.support_cw, 0)
         self.support_pinned = np.flatnonzero(catenary.support_cw < 0)
         self.nodes_per_span = catenary.mesh.element_count // plant.mesh_spans
+        if all(open_ends):          # a window's middle section: the pantograph rides its same span after every slide
+            self.contact.keep_elements(self.nodes_per_span)
 
 
 class Plant:

@@ -4,6 +4,7 @@ import pytest
 
 from panto_msgs_py.errors import PantoInputError
 from panto_sim.catenary import Catenary
+from panto_sim.contact import ELEMENT_BATCH
 from panto_sim.metrics import STATISTIC_KEYS, run_figures
 from panto_sim.newmark import CatenaryNewmark, NewmarkCoefficients
 from panto_sim.offline import simulate
@@ -146,3 +147,41 @@ def test_mesh_fields_are_one_line_errors(changes, message):
 
 def test_the_default_mesh_is_the_full_line():
     assert PlantScenario().mesh == 'full'
+
+
+def test_the_middle_section_builds_its_contact_elements_once_with_the_same_results(beijing_tianjin, dsa380):
+    # From its second slide on the window's middle section rides a span whose contact elements it has
+    # built (contact.ContactSolver.keep_elements); the former two-batch cache rebuilt them every span.
+    # Both give the same forces and state bit for bit: each pass builds the same batches.
+    span = beijing_tianjin.span_m
+    scenario = PlantScenario(speed_kmh=360.0, spans=20, mesh='window', window_spans=6)
+    plants = [Plant(beijing_tianjin, dsa380, scenario, start_position_m=8.9 * span) for _ in range(2)]
+    builds = [[], []]
+    for plant, built in zip(plants, builds):
+        middle = plant.section(plant.first_span_at(9.5 * span)).contact
+        assert plant.section(plant.first_span_at(9.5 * span)).open_ends == (True, True)
+        build = middle._build_elements
+
+        def counted(first, build=build, built=built):
+            built.append(first)
+            return build(first)
+        middle._build_elements = counted
+    plants[1].section(plants[1].first_span_at(9.5 * span)).contact._element_cache_size = 2 * ELEMENT_BATCH
+    runs = []
+    for plant, built in zip(plants, builds):
+        state, forces, slides = plant.initial_state(), [], []
+        for _ in range(int(3.0 * span / plant.speed / plant.dt)):      # 3 spans: three slides
+            first = state.first_span
+            state, outputs = plant.step(state, 0.0)
+            forces.append(outputs.contact_force_N)
+            if state.first_span != first:
+                slides.append(len(built))
+        runs.append((np.array(forces), state))
+        assert len(slides) == 3
+        built_after_second_slide = len(built) - slides[1]
+        if plant is plants[0]:
+            assert built_after_second_slide == 0
+        else:
+            assert built_after_second_slide >= 96 // ELEMENT_BATCH - 1     # a span of 96 elements, batches of 8
+    np.testing.assert_array_equal(runs[0][0], runs[1][0])
+    np.testing.assert_array_equal(runs[0][1].y, runs[1][1].y)
