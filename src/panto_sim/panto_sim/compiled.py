@@ -36,12 +36,14 @@ from panto_sim.params import NUMBA_MISSING
 HALF_BANDWIDTH = 5
 
 
-def _newmark_solve(y, load, coefficients, stiffness, unit, inverse_pivots_squared, dashpot_rows, dashpot_cols,
-                   dashpot_values, x):
+def _newmark_solve(y, load, coefficients, stiffness_rows, stiffness_row_of, unit, inverse_pivots_squared,
+                   dashpot_rows, dashpot_cols, dashpot_values, x):
     """x <- P + K_eff^{-1} (load + K Z + C_b Z_b) of the stacked state y = [u, v, a] (newmark.CatenaryNewmark).
 
     coefficients = [pv, pa, zv, za, bv, ba]: P = u + pv v + pa a, Z = zv v + za a - u, Z_b = bv v + ba a.
-    stiffness (n, 11): row j of K from column j - 5 to j + 5 (0 outside the matrix). unit (6, n + 5),
+    Row j of K from column j - 5 to j + 5 (0 outside the matrix) is stiffness_rows[stiffness_row_of[j]]: the
+    mesh repeats, so K has a few distinct rows (18 on the Beijing-Tianjin line), and a table of them and an
+    index per row read 1/20 of the memory of the (n, 11) band (``distinct_rows``). unit (6, n + 5),
     Fortran order: the unit-diagonal factor V of K_eff = V^T D^2 V, band row k of column c holding
     V[c - 5 + k, c], 0 above the matrix and in the 5 columns past it. inverse_pivots_squared: D^-2.
     C_b as (row, column, value) triplets sorted by row. ``load`` may be ``x`` itself (read before x is written).
@@ -74,7 +76,7 @@ def _newmark_solve(y, load, coefficients, stiffness, unit, inverse_pivots_square
         for j in range(start, stop):
             row, ahead = np.uint64(j), np.uint64(min(j + 5, last))
             zp5 = zv * v[ahead] + za * a[ahead] - u[ahead]
-            k = stiffness[row]
+            k = stiffness_rows[np.uint64(stiffness_row_of[row])]
             b = (load[row] + dashpot_load) + (((k[0] * zm5 + k[1] * zm4) + (k[2] * zm3 + k[3] * zm2))
                                             + ((k[4] * zm1 + k[5] * z0) + (k[6] * zp1 + k[7] * zp2))
                                             + ((k[8] * zp3 + k[9] * zp4) + k[10] * zp5))
@@ -107,9 +109,22 @@ def _update_rates(y, y_new, rates):
         y_new[2 * n + i] = a0 * step - a2 * velocity - a3 * acceleration
 
 
-_NEWMARK_SOLVE_SIGNATURE = ('void(float64[::1], float64[::1], float64[::1], float64[:, ::1], float64[::1, :], '
-                            'float64[::1], int64[::1], int64[::1], float64[::1], float64[::1])')
+_NEWMARK_SOLVE_SIGNATURE = ('void(float64[::1], float64[::1], float64[::1], float64[:, ::1], int32[::1], '
+                            'float64[::1, :], float64[::1], int64[::1], int64[::1], float64[::1], float64[::1])')
 _UPDATE_RATES_SIGNATURE = 'void(float64[::1], float64[::1], float64[::1])'
+
+
+def distinct_rows(band):
+    """(table, row_of) with band[j] == table[row_of[j]] bit for bit (int32 indices).
+
+    The rows are compared by their bits, not their values (0.0 and -0.0 stay apart), so the loops
+    multiply by exactly the numbers of the band: the same results bit for bit. On 30 spans this turns
+    1 MB of band, streamed every step, into a 1.5 kB table and a 46 kB index; what it frees of the
+    caches is what the rest of the step (the Python work) then finds there (plant.py, 'What bounds a step').
+    """
+    band = np.ascontiguousarray(band, dtype=np.float64)
+    _, first, row_of = np.unique(band.view(np.uint64), axis=0, return_index=True, return_inverse=True)
+    return np.ascontiguousarray(band[first]), np.ascontiguousarray(row_of.reshape(-1), dtype=np.int32)
 
 
 class Kernels(typing.NamedTuple):
@@ -147,14 +162,14 @@ class CompiledBandedFactor:
         self.unit = unit
         self.inverse_pivots_squared = np.ascontiguousarray(factor.inverse_pivots_squared)
         self._zero_state = np.zeros(3 * n)
-        self._no_stiffness = np.zeros((n, 2 * HALF_BANDWIDTH + 1))
+        self._no_stiffness = (np.zeros((1, 2 * HALF_BANDWIDTH + 1)), np.zeros(n, dtype=np.int32))
         self._no_dashpots = (np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64), np.zeros(0))
 
     def solve_in_place(self, rhs):
         """K_eff^{-1} rhs, overwriting the contiguous float64 vector ``rhs`` (the step's loops with the state 0)."""
         if rhs.shape != (self.size,) or rhs.dtype != np.float64 or not rhs.flags.c_contiguous:
             raise ValueError(f'banded solve: rhs must be a contiguous float64 vector of {self.size}')
-        self.kernels.newmark_solve(self._zero_state, rhs, np.zeros(6), self._no_stiffness, self.unit,
+        self.kernels.newmark_solve(self._zero_state, rhs, np.zeros(6), *self._no_stiffness, self.unit,
                                    self.inverse_pivots_squared, *self._no_dashpots, rhs)
         return rhs
 
@@ -174,7 +189,7 @@ class CompiledCatenaryNewmark(CatenaryNewmark):
                                   "use kernel='blas'")
         band = np.zeros((n, 2 * HALF_BANDWIDTH + 1))
         np.add.at(band, (stiffness.row, offsets + HALF_BANDWIDTH), stiffness.data)   # duplicates summed, as CSR
-        self._stiffness_band = band
+        self._stiffness_rows = distinct_rows(band)
         # [pv, pa, zv, za, bv, ba] of P, Z, Z_b (predictor_coefficients, whose u-coefficients are exactly 1, -1, 0)
         columns = self.predictor_coefficients
         dashpot_columns = columns[1:, 2] if columns.shape[1] == 3 else (0.0, 0.0)
@@ -194,7 +209,7 @@ class CompiledCatenaryNewmark(CatenaryNewmark):
     def free_response(self, y, out):
         """u_free = K_eff^{-1} r(y) of the contiguous stacked state ``y`` into the n-vector ``out`` (one call)."""
         compiled = self.compiled_factor
-        self._kernels.newmark_solve(y, self._no_load, self._coefficients, self._stiffness_band, compiled.unit,
+        self._kernels.newmark_solve(y, self._no_load, self._coefficients, *self._stiffness_rows, compiled.unit,
                                     compiled.inverse_pivots_squared, *self._dashpots, out)
         return out
 

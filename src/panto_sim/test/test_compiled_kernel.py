@@ -134,3 +134,24 @@ def test_numba_missing_is_one_line_saying_how_to_install_it(monkeypatch):
     finally:
         compiled.kernels.cache_clear()        # the next plant loads the real kernels again
     PlantScenario(kernel='blas')              # the default needs no numba
+
+
+def test_distinct_rows_give_back_the_band_bit_for_bit():
+    # rows compared by their bits: 0.0 and -0.0 are two rows, equal values one
+    band = np.array([[1.0, 0.0], [2.0, 3.0], [1.0, 0.0], [1.0, -0.0], [2.0, 3.0]])
+    table, row_of = compiled.distinct_rows(band)
+    assert len(table) == 3 and row_of.dtype == np.int32
+    np.testing.assert_array_equal(table[row_of].view(np.uint64), band.view(np.uint64))
+
+
+def test_the_stiffness_table_is_the_band_of_k(beijing_tianjin, dsa380):
+    # the compiled loops read row j of K as table[row_of[j]]: it must be K's band, entry for entry
+    plant = Plant(beijing_tianjin, dsa380, PlantScenario(spans=4, kernel='numba'))
+    table, row_of = plant.catenary_newmark._stiffness_rows
+    K = plant.catenary.K.toarray()
+    n = len(K)
+    padded = np.zeros((n, n + 10))
+    padded[:, 5:n + 5] = K
+    band = np.array([padded[j, j:j + 11] for j in range(n)])
+    np.testing.assert_array_equal(table[row_of], band)
+    assert len(table) < 50                  # the spans repeat: a few distinct rows
