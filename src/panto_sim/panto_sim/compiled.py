@@ -36,16 +36,16 @@ from panto_sim.params import NUMBA_MISSING
 HALF_BANDWIDTH = 5
 
 
-def _newmark_solve(y, load, coefficients, stiffness_rows, stiffness_row_of, unit, inverse_pivots_squared,
-                   dashpot_rows, dashpot_cols, dashpot_values, x):
+def _newmark_solve(y, load, coefficients, rows, row_kind, dashpot_rows, dashpot_cols, dashpot_values, x):
     """x <- P + K_eff^{-1} (load + K Z + C_b Z_b) of the stacked state y = [u, v, a] (newmark.CatenaryNewmark).
 
     coefficients = [pv, pa, zv, za, bv, ba]: P = u + pv v + pa a, Z = zv v + za a - u, Z_b = bv v + ba a.
-    Row j of K from column j - 5 to j + 5 (0 outside the matrix) is stiffness_rows[stiffness_row_of[j]]: the
-    mesh repeats, so K has a few distinct rows (18 on the Beijing-Tianjin line), and a table of them and an
-    index per row read 1/20 of the memory of the (n, 11) band (``distinct_rows``). unit (6, n + 5),
-    Fortran order: the unit-diagonal factor V of K_eff = V^T D^2 V, band row k of column c holding
-    V[c - 5 + k, c], 0 above the matrix and in the 5 columns past it. inverse_pivots_squared: D^-2.
+    Row j's numbers are rows[row_kind[j]] (``row_table``): [0:11] row j of K from column j - 5 to j + 5
+    (0 outside the matrix); [11:16] V[j - 5..j - 1, j] and [16] D^-2_j, with V the unit-diagonal factor
+    of K_eff = V^T D^2 V (0 above the matrix); [17:22] V[j, j + 5..j + 1] (0 past it). The mesh repeats
+    and so, to the last bit, does the factor away from the ends, so a 30-span mesh has 165 kinds of row:
+    the loops read a 28 kB table and an index instead of 1.7 MB of band and factor, which leaves the
+    caches to the rest of the step (plant.py, 'What bounds a step').
     C_b as (row, column, value) triplets sorted by row. ``load`` may be ``x`` itself (read before x is written).
     Indices are cast to unsigned where numba cannot see they are >= 0: it then skips the test for a
     negative (from-the-end) index, which costs a third of the backward pass.
@@ -76,23 +76,23 @@ def _newmark_solve(y, load, coefficients, stiffness_rows, stiffness_row_of, unit
         for j in range(start, stop):
             row, ahead = np.uint64(j), np.uint64(min(j + 5, last))
             zp5 = zv * v[ahead] + za * a[ahead] - u[ahead]
-            k = stiffness_rows[np.uint64(stiffness_row_of[row])]
+            k = rows[np.uint64(row_kind[row])]
             b = (load[row] + dashpot_load) + (((k[0] * zm5 + k[1] * zm4) + (k[2] * zm3 + k[3] * zm2))
                                             + ((k[4] * zm1 + k[5] * z0) + (k[6] * zp1 + k[7] * zp2))
                                             + ((k[8] * zp3 + k[9] * zp4) + k[10] * zp5))
             dashpot_load = 0.0
             # V^T s = b: s_j = b_j - sum_m V[j - m, j] s_{j-m}, the nearest row last (the only one it waits for)
-            s = b - unit[0, row] * s5 - unit[1, row] * s4 - unit[2, row] * s3 - unit[3, row] * s2 - unit[4, row] * s1
-            x[row] = s * inverse_pivots_squared[row]
+            s = b - k[11] * s5 - k[12] * s4 - k[13] * s3 - k[14] * s2 - k[15] * s1
+            x[row] = s * k[16]
             s5, s4, s3, s2, s1 = s4, s3, s2, s1, s
             zm5, zm4, zm3, zm2, zm1, z0, zp1, zp2, zp3, zp4 = zm4, zm3, zm2, zm1, z0, zp1, zp2, zp3, zp4, zp5
         start = stop
     x1 = x2 = x3 = x4 = x5 = 0.0          # x of rows i+1..i+5 of the backward sweep (0 past the last row)
     for i in range(last, -1, -1):
-        # V x = D^-2 s: x_i = (D^-2 s)_i - sum_m V[i, i + m] x_{i+m}, V[i, i + m] = unit[5 - m, i + m]
+        # V x = D^-2 s: x_i = (D^-2 s)_i - sum_m V[i, i + m] x_{i+m}
         row = np.uint64(i)
-        xi = x[row] - unit[0, np.uint64(i + 5)] * x5 - unit[1, np.uint64(i + 4)] * x4 \
-            - unit[2, np.uint64(i + 3)] * x3 - unit[3, np.uint64(i + 2)] * x2 - unit[4, np.uint64(i + 1)] * x1
+        k = rows[np.uint64(row_kind[row])]
+        xi = x[row] - k[17] * x5 - k[18] * x4 - k[19] * x3 - k[20] * x2 - k[21] * x1
         x[row] = xi + (u[row] + pv * v[row] + pa * a[row])
         x5, x4, x3, x2, x1 = x4, x3, x2, x1, xi
 
@@ -110,7 +110,7 @@ def _update_rates(y, y_new, rates):
 
 
 _NEWMARK_SOLVE_SIGNATURE = ('void(float64[::1], float64[::1], float64[::1], float64[:, ::1], int32[::1], '
-                            'float64[::1, :], float64[::1], int64[::1], int64[::1], float64[::1], float64[::1])')
+                            'int64[::1], int64[::1], float64[::1], float64[::1])')
 _UPDATE_RATES_SIGNATURE = 'void(float64[::1], float64[::1], float64[::1])'
 
 
@@ -118,9 +118,7 @@ def distinct_rows(band):
     """(table, row_of) with band[j] == table[row_of[j]] bit for bit (int32 indices).
 
     The rows are compared by their bits, not their values (0.0 and -0.0 stay apart), so the loops
-    multiply by exactly the numbers of the band: the same results bit for bit. On 30 spans this turns
-    1 MB of band, streamed every step, into a 1.5 kB table and a 46 kB index; what it frees of the
-    caches is what the rest of the step (the Python work) then finds there (plant.py, 'What bounds a step').
+    multiply by exactly the numbers of the band: the same results bit for bit.
     """
     band = np.ascontiguousarray(band, dtype=np.float64)
     _, first, row_of = np.unique(band.view(np.uint64), axis=0, return_index=True, return_inverse=True)
@@ -159,19 +157,26 @@ class CompiledBandedFactor:
         self.size = n
         unit = np.zeros((HALF_BANDWIDTH + 1, n + HALF_BANDWIDTH), order='F')
         unit[HALF_BANDWIDTH - bandwidth:, :n] = factor.unit_factor
-        self.unit = unit
+        self.unit = unit            # band row k of column c: V[c - 5 + k, c]; 0 above the matrix and past it
         self.inverse_pivots_squared = np.ascontiguousarray(factor.inverse_pivots_squared)
         self._zero_state = np.zeros(3 * n)
-        self._no_stiffness = (np.zeros((1, 2 * HALF_BANDWIDTH + 1)), np.zeros(n, dtype=np.int32))
+        self._solve_rows = self.row_table(np.zeros((n, 2 * HALF_BANDWIDTH + 1)))
         self._no_dashpots = (np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64), np.zeros(0))
 
     def solve_in_place(self, rhs):
         """K_eff^{-1} rhs, overwriting the contiguous float64 vector ``rhs`` (the step's loops with the state 0)."""
         if rhs.shape != (self.size,) or rhs.dtype != np.float64 or not rhs.flags.c_contiguous:
             raise ValueError(f'banded solve: rhs must be a contiguous float64 vector of {self.size}')
-        self.kernels.newmark_solve(self._zero_state, rhs, np.zeros(6), *self._no_stiffness, self.unit,
-                                   self.inverse_pivots_squared, *self._no_dashpots, rhs)
+        self.kernels.newmark_solve(self._zero_state, rhs, np.zeros(6), *self._solve_rows, *self._no_dashpots, rhs)
         return rhs
+
+    def row_table(self, stiffness_band):
+        """(rows, row_kind) of ``_newmark_solve`` for the (n, 11) band of K: each row's numbers, deduplicated."""
+        n, unit, columns = self.size, self.unit, np.arange(self.size)
+        backward = [unit[k, columns + HALF_BANDWIDTH - k] for k in range(HALF_BANDWIDTH)]    # V[j, j + 5 - k]
+        numbers = np.column_stack([stiffness_band, unit[:HALF_BANDWIDTH, :n].T, self.inverse_pivots_squared,
+                                   *backward])
+        return distinct_rows(numbers)
 
 
 class CompiledCatenaryNewmark(CatenaryNewmark):
@@ -189,7 +194,7 @@ class CompiledCatenaryNewmark(CatenaryNewmark):
                                   "use kernel='blas'")
         band = np.zeros((n, 2 * HALF_BANDWIDTH + 1))
         np.add.at(band, (stiffness.row, offsets + HALF_BANDWIDTH), stiffness.data)   # duplicates summed, as CSR
-        self._stiffness_rows = distinct_rows(band)
+        self._rows = compiled.row_table(band)
         # [pv, pa, zv, za, bv, ba] of P, Z, Z_b (predictor_coefficients, whose u-coefficients are exactly 1, -1, 0)
         columns = self.predictor_coefficients
         dashpot_columns = columns[1:, 2] if columns.shape[1] == 3 else (0.0, 0.0)
@@ -208,9 +213,7 @@ class CompiledCatenaryNewmark(CatenaryNewmark):
 
     def free_response(self, y, out):
         """u_free = K_eff^{-1} r(y) of the contiguous stacked state ``y`` into the n-vector ``out`` (one call)."""
-        compiled = self.compiled_factor
-        self._kernels.newmark_solve(y, self._no_load, self._coefficients, *self._stiffness_rows, compiled.unit,
-                                    compiled.inverse_pivots_squared, *self._dashpots, out)
+        self._kernels.newmark_solve(y, self._no_load, self._coefficients, *self._rows, *self._dashpots, out)
         return out
 
     def update_rates(self, y, y_new):

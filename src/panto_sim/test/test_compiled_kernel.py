@@ -144,14 +144,25 @@ def test_distinct_rows_give_back_the_band_bit_for_bit():
     np.testing.assert_array_equal(table[row_of].view(np.uint64), band.view(np.uint64))
 
 
-def test_the_stiffness_table_is_the_band_of_k(beijing_tianjin, dsa380):
-    # the compiled loops read row j of K as table[row_of[j]]: it must be K's band, entry for entry
+def test_the_row_table_holds_the_band_of_k_and_the_factor(beijing_tianjin, dsa380):
+    # the compiled loops read row j's numbers as rows[row_kind[j]]: K's band, the factor's column and row
     plant = Plant(beijing_tianjin, dsa380, PlantScenario(spans=4, kernel='numba'))
-    table, row_of = plant.catenary_newmark._stiffness_rows
+    rows, row_kind = plant.catenary_newmark._rows
+    numbers = rows[row_kind]
     K = plant.catenary.K.toarray()
     n = len(K)
     padded = np.zeros((n, n + 10))
     padded[:, 5:n + 5] = K
-    band = np.array([padded[j, j:j + 11] for j in range(n)])
-    np.testing.assert_array_equal(table[row_of], band)
-    assert len(table) < 50                  # the spans repeat: a few distinct rows
+    np.testing.assert_array_equal(numbers[:, :11], np.array([padded[j, j:j + 11] for j in range(n)]))
+    factor = plant.catenary_newmark.factor              # banded.BandedCholesky: K_eff = V^T D^2 V
+    V = np.eye(n + 10)[5:n + 5, 5:n + 5].copy()
+    for k in range(factor.bandwidth):                 # unit_factor[k, c] = V[c - bandwidth + k, c]
+        offset = factor.bandwidth - k
+        V[np.arange(n - offset), np.arange(offset, n)] = factor.unit_factor[k, offset:]
+    padded_v = np.zeros((n + 10, n + 10))
+    padded_v[5:n + 5, 5:n + 5] = V
+    j = np.arange(n) + 5
+    np.testing.assert_array_equal(numbers[:, 11:16], np.stack([padded_v[j - m, j] for m in range(5, 0, -1)], 1))
+    np.testing.assert_array_equal(numbers[:, 16], factor.inverse_pivots_squared)
+    np.testing.assert_array_equal(numbers[:, 17:22], np.stack([padded_v[j, j + m] for m in range(5, 0, -1)], 1))
+    assert len(rows) < n // 4               # the spans repeat, and so does the factor away from the ends
