@@ -34,18 +34,24 @@ from panto_sim.params import NUMBA_MISSING
 
 #: The band the register loops hold: rows j-5..j+5 of the state, the last five rows of a sweep.
 HALF_BANDWIDTH = 5
+#: Rows (22 float64 each) from which the loops read a table of the distinct rows and an index rather
+#: than every row: measured on this machine (2 MB of L2 a core), 4608 rows (0.8 MB) are 3-5 us
+#: faster row by row, 11522 rows (2 MB) 20-50 us a step faster by the table (``_newmark_solve``).
+ROW_TABLE_FROM_BYTES = 1 << 20
 
 
 def _newmark_solve(y, load, coefficients, rows, row_kind, dashpot_rows, dashpot_cols, dashpot_values, x):
     """x <- P + K_eff^{-1} (load + K Z + C_b Z_b) of the stacked state y = [u, v, a] (newmark.CatenaryNewmark).
 
     coefficients = [pv, pa, zv, za, bv, ba]: P = u + pv v + pa a, Z = zv v + za a - u, Z_b = bv v + ba a.
-    Row j's numbers are rows[row_kind[j]] (``row_table``): [0:11] row j of K from column j - 5 to j + 5
+    Row j's numbers are rows[row_kind[j]], or rows[j] for row_kind None (``row_table``): [0:11] row j of K
+    from column j - 5 to j + 5
     (0 outside the matrix); [11:16] V[j - 5..j - 1, j] and [16] D^-2_j, with V the unit-diagonal factor
     of K_eff = V^T D^2 V (0 above the matrix); [17:22] V[j, j + 5..j + 1] (0 past it). The mesh repeats
     and so, to the last bit, does the factor away from the ends, so a 30-span mesh has 165 kinds of row:
-    the loops read a 28 kB table and an index instead of 1.7 MB of band and factor, which leaves the
-    caches to the rest of the step (plant.py, 'What bounds a step').
+    the loops read a 28 kB table and an index instead of 2 MB of rows, which leaves the caches to the
+    rest of the step (plant.py, 'What bounds a step'). The index costs the forward pass ~6 us on 4608
+    rows, so a mesh whose rows fit in ROW_TABLE_FROM_BYTES is read row by row (row_kind None).
     C_b as (row, column, value) triplets sorted by row. ``load`` may be ``x`` itself (read before x is written).
     Indices are cast to unsigned where numba cannot see they are >= 0: it then skips the test for a
     negative (from-the-end) index, which costs a third of the backward pass.
@@ -76,7 +82,7 @@ def _newmark_solve(y, load, coefficients, rows, row_kind, dashpot_rows, dashpot_
         for j in range(start, stop):
             row, ahead = np.uint64(j), np.uint64(min(j + 5, last))
             zp5 = zv * v[ahead] + za * a[ahead] - u[ahead]
-            k = rows[np.uint64(row_kind[row])]
+            k = rows[row] if row_kind is None else rows[np.uint64(row_kind[row])]    # pruned when compiled
             b = (load[row] + dashpot_load) + (((k[0] * zm5 + k[1] * zm4) + (k[2] * zm3 + k[3] * zm2))
                                             + ((k[4] * zm1 + k[5] * z0) + (k[6] * zp1 + k[7] * zp2))
                                             + ((k[8] * zp3 + k[9] * zp4) + k[10] * zp5))
@@ -91,7 +97,7 @@ def _newmark_solve(y, load, coefficients, rows, row_kind, dashpot_rows, dashpot_
     for i in range(last, -1, -1):
         # V x = D^-2 s: x_i = (D^-2 s)_i - sum_m V[i, i + m] x_{i+m}
         row = np.uint64(i)
-        k = rows[np.uint64(row_kind[row])]
+        k = rows[row] if row_kind is None else rows[np.uint64(row_kind[row])]
         xi = x[row] - k[17] * x5 - k[18] * x4 - k[19] * x3 - k[20] * x2 - k[21] * x1
         x[row] = xi + (u[row] + pv * v[row] + pa * a[row])
         x5, x4, x3, x2, x1 = x4, x3, x2, x1, xi
@@ -109,8 +115,8 @@ def _update_rates(y, y_new, rates):
         y_new[2 * n + i] = a0 * step - a2 * velocity - a3 * acceleration
 
 
-_NEWMARK_SOLVE_SIGNATURE = ('void(float64[::1], float64[::1], float64[::1], float64[:, ::1], int32[::1], '
-                            'int64[::1], int64[::1], float64[::1], float64[::1])')
+_NEWMARK_SOLVE_SIGNATURES = [f'void(float64[::1], float64[::1], float64[::1], float64[:, ::1], {row_kind}, '
+                             'int64[::1], int64[::1], float64[::1], float64[::1])' for row_kind in ('int32[::1]', 'none')]
 _UPDATE_RATES_SIGNATURE = 'void(float64[::1], float64[::1], float64[::1])'
 
 
@@ -141,7 +147,7 @@ def kernels():
         raise PantoInputError(f'{NUMBA_MISSING} ({error})') from None
     # explicit signatures: compiled (or loaded) here, at plant construction, never inside a (paced) step
     jit = functools.partial(numba.njit, cache=True, fastmath={'contract'}, nogil=True)
-    return Kernels(newmark_solve=jit(_NEWMARK_SOLVE_SIGNATURE)(_newmark_solve),
+    return Kernels(newmark_solve=jit(_NEWMARK_SOLVE_SIGNATURES)(_newmark_solve),
                    update_rates=jit(_UPDATE_RATES_SIGNATURE)(_update_rates))
 
 
@@ -171,11 +177,14 @@ class CompiledBandedFactor:
         return rhs
 
     def row_table(self, stiffness_band):
-        """(rows, row_kind) of ``_newmark_solve`` for the (n, 11) band of K: each row's numbers, deduplicated."""
+        """(rows, row_kind) of ``_newmark_solve`` for the (n, 11) band of K: each row's numbers, deduplicated
+        into a table and an index when they exceed ROW_TABLE_FROM_BYTES, else every row (row_kind None)."""
         n, unit, columns = self.size, self.unit, np.arange(self.size)
         backward = [unit[k, columns + HALF_BANDWIDTH - k] for k in range(HALF_BANDWIDTH)]    # V[j, j + 5 - k]
         numbers = np.column_stack([stiffness_band, unit[:HALF_BANDWIDTH, :n].T, self.inverse_pivots_squared,
                                    *backward])
+        if numbers.nbytes < ROW_TABLE_FROM_BYTES:
+            return np.ascontiguousarray(numbers), None
         return distinct_rows(numbers)
 
 

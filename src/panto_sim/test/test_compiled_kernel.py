@@ -148,7 +148,8 @@ def test_the_row_table_holds_the_band_of_k_and_the_factor(beijing_tianjin, dsa38
     # the compiled loops read row j's numbers as rows[row_kind[j]]: K's band, the factor's column and row
     plant = Plant(beijing_tianjin, dsa380, PlantScenario(spans=4, kernel='numba'))
     rows, row_kind = plant.catenary_newmark._rows
-    numbers = rows[row_kind]
+    assert row_kind is None                 # 1152 rows: below compiled.ROW_TABLE_FROM_BYTES, read row by row
+    numbers = rows
     K = plant.catenary.K.toarray()
     n = len(K)
     padded = np.zeros((n, n + 10))
@@ -165,4 +166,18 @@ def test_the_row_table_holds_the_band_of_k_and_the_factor(beijing_tianjin, dsa38
     np.testing.assert_array_equal(numbers[:, 11:16], np.stack([padded_v[j - m, j] for m in range(5, 0, -1)], 1))
     np.testing.assert_array_equal(numbers[:, 16], factor.inverse_pivots_squared)
     np.testing.assert_array_equal(numbers[:, 17:22], np.stack([padded_v[j, j + m] for m in range(5, 0, -1)], 1))
-    assert len(rows) < n // 4               # the spans repeat, and so does the factor away from the ends
+    table, row_kind = compiled.distinct_rows(numbers)
+    np.testing.assert_array_equal(table[row_kind], numbers)
+    assert len(table) < n // 4              # the spans repeat, and so does the factor away from the ends
+
+
+def test_the_row_table_gives_the_run_of_every_row_bit_for_bit(beijing_tianjin, dsa380, monkeypatch):
+    scenario = PlantScenario(speed_kmh=320.0, spans=12, mesh='window', window_spans=6, kernel='numba')
+    plants = [Plant(beijing_tianjin, dsa380, scenario)]
+    monkeypatch.setattr(compiled, 'ROW_TABLE_FROM_BYTES', 0)         # every mesh then reads the table
+    plants.append(Plant(beijing_tianjin, dsa380, scenario))
+    assert plants[0].catenary_newmark._rows[1] is None and plants[1].catenary_newmark._rows[1] is not None
+    (rows_forces, rows_state, slack), (table_forces, table_state, _) = (_run(plant, 400) for plant in plants)
+    assert slack >= 1
+    np.testing.assert_array_equal(table_forces, rows_forces)
+    np.testing.assert_array_equal(table_state.y, rows_state.y)
