@@ -40,18 +40,21 @@ HALF_BANDWIDTH = 5
 ROW_TABLE_FROM_BYTES = 1 << 20
 
 
-def _newmark_solve(y, load, coefficients, rows, row_kind, dashpot_rows, dashpot_cols, dashpot_values, x):
+def _newmark_solve(y, load, coefficients, forward_rows, backward_rows, row_kind, unit, inverse_pivots_squared,
+                   dashpot_rows, dashpot_cols, dashpot_values, x):
     """x <- P + K_eff^{-1} (load + K Z + C_b Z_b) of the stacked state y = [u, v, a] (newmark.CatenaryNewmark).
 
     coefficients = [pv, pa, zv, za, bv, ba]: P = u + pv v + pa a, Z = zv v + za a - u, Z_b = bv v + ba a.
-    Row j's numbers are rows[row_kind[j]], or rows[j] for row_kind None (``row_table``): [0:11] row j of K
-    from column j - 5 to j + 5
-    (0 outside the matrix); [11:16] V[j - 5..j - 1, j] and [16] D^-2_j, with V the unit-diagonal factor
-    of K_eff = V^T D^2 V (0 above the matrix); [17:22] V[j, j + 5..j + 1] (0 past it). The mesh repeats
+    Row j's numbers are forward_rows[row_kind[j]] and backward_rows[row_kind[j]] (``row_table``):
+    forward [0:11] row j of K from column j - 5 to j + 5 (0 outside the matrix), [11:16] V[j - 5..j - 1, j]
+    and [16] D^-2_j, with V the unit-diagonal factor of K_eff = V^T D^2 V (0 above the matrix);
+    backward V[j, j + 5..j + 1] (0 past it). With row_kind None (a small mesh, the branch pruned when
+    compiled) forward_rows is K's band (n, 11) and the sweeps read ``unit`` (6, n + 5), Fortran order,
+    band row k of column c holding V[c - 5 + k, c], and ``inverse_pivots_squared`` D^-2. The mesh repeats
     and so, to the last bit, does the factor away from the ends, so a 30-span mesh has 165 kinds of row:
     the loops read a 28 kB table and an index instead of 2 MB of rows, which leaves the caches to the
     rest of the step (plant.py, 'What bounds a step'). The index costs the forward pass ~6 us on 4608
-    rows, so a mesh whose rows fit in ROW_TABLE_FROM_BYTES is read row by row (row_kind None).
+    rows, so a mesh whose rows fit in ROW_TABLE_FROM_BYTES reads the band and the factor (row_kind None).
     C_b as (row, column, value) triplets sorted by row. ``load`` may be ``x`` itself (read before x is written).
     Indices are cast to unsigned where numba cannot see they are >= 0: it then skips the test for a
     negative (from-the-end) index, which costs a third of the backward pass.
@@ -82,14 +85,19 @@ def _newmark_solve(y, load, coefficients, rows, row_kind, dashpot_rows, dashpot_
         for j in range(start, stop):
             row, ahead = np.uint64(j), np.uint64(min(j + 5, last))
             zp5 = zv * v[ahead] + za * a[ahead] - u[ahead]
-            k = rows[row] if row_kind is None else rows[np.uint64(row_kind[row])]    # pruned when compiled
+            k = forward_rows[row] if row_kind is None else forward_rows[np.uint64(row_kind[row])]
             b = (load[row] + dashpot_load) + (((k[0] * zm5 + k[1] * zm4) + (k[2] * zm3 + k[3] * zm2))
                                             + ((k[4] * zm1 + k[5] * z0) + (k[6] * zp1 + k[7] * zp2))
                                             + ((k[8] * zp3 + k[9] * zp4) + k[10] * zp5))
             dashpot_load = 0.0
             # V^T s = b: s_j = b_j - sum_m V[j - m, j] s_{j-m}, the nearest row last (the only one it waits for)
-            s = b - k[11] * s5 - k[12] * s4 - k[13] * s3 - k[14] * s2 - k[15] * s1
-            x[row] = s * k[16]
+            if row_kind is None:
+                s = b - unit[0, row] * s5 - unit[1, row] * s4 - unit[2, row] * s3 - unit[3, row] * s2 \
+                    - unit[4, row] * s1
+                x[row] = s * inverse_pivots_squared[row]
+            else:
+                s = b - k[11] * s5 - k[12] * s4 - k[13] * s3 - k[14] * s2 - k[15] * s1
+                x[row] = s * k[16]
             s5, s4, s3, s2, s1 = s4, s3, s2, s1, s
             zm5, zm4, zm3, zm2, zm1, z0, zp1, zp2, zp3, zp4 = zm4, zm3, zm2, zm1, z0, zp1, zp2, zp3, zp4, zp5
         start = stop
@@ -97,8 +105,12 @@ def _newmark_solve(y, load, coefficients, rows, row_kind, dashpot_rows, dashpot_
     for i in range(last, -1, -1):
         # V x = D^-2 s: x_i = (D^-2 s)_i - sum_m V[i, i + m] x_{i+m}
         row = np.uint64(i)
-        k = rows[row] if row_kind is None else rows[np.uint64(row_kind[row])]
-        xi = x[row] - k[17] * x5 - k[18] * x4 - k[19] * x3 - k[20] * x2 - k[21] * x1
+        if row_kind is None:
+            xi = x[row] - unit[0, np.uint64(i + 5)] * x5 - unit[1, np.uint64(i + 4)] * x4 \
+                - unit[2, np.uint64(i + 3)] * x3 - unit[3, np.uint64(i + 2)] * x2 - unit[4, np.uint64(i + 1)] * x1
+        else:
+            k = backward_rows[np.uint64(row_kind[row])]
+            xi = x[row] - k[0] * x5 - k[1] * x4 - k[2] * x3 - k[3] * x2 - k[4] * x1
         x[row] = xi + (u[row] + pv * v[row] + pa * a[row])
         x5, x4, x3, x2, x1 = x4, x3, x2, x1, xi
 
@@ -115,8 +127,10 @@ def _update_rates(y, y_new, rates):
         y_new[2 * n + i] = a0 * step - a2 * velocity - a3 * acceleration
 
 
-_NEWMARK_SOLVE_SIGNATURES = [f'void(float64[::1], float64[::1], float64[::1], float64[:, ::1], {row_kind}, '
-                             'int64[::1], int64[::1], float64[::1], float64[::1])' for row_kind in ('int32[::1]', 'none')]
+_NEWMARK_SOLVE_SIGNATURES = [f'void(float64[::1], float64[::1], float64[::1], float64[:, ::1], float64[:, ::1], '
+                             f'{row_kind}, float64[::1, :], float64[::1], int64[::1], int64[::1], float64[::1], '
+                             'float64[::1])'
+                             for row_kind in ('int32[::1]', 'none')]
 _UPDATE_RATES_SIGNATURE = 'void(float64[::1], float64[::1], float64[::1])'
 
 
@@ -173,19 +187,23 @@ class CompiledBandedFactor:
         """K_eff^{-1} rhs, overwriting the contiguous float64 vector ``rhs`` (the step's loops with the state 0)."""
         if rhs.shape != (self.size,) or rhs.dtype != np.float64 or not rhs.flags.c_contiguous:
             raise ValueError(f'banded solve: rhs must be a contiguous float64 vector of {self.size}')
-        self.kernels.newmark_solve(self._zero_state, rhs, np.zeros(6), *self._solve_rows, *self._no_dashpots, rhs)
+        self.kernels.newmark_solve(self._zero_state, rhs, np.zeros(6), *self._solve_rows, self.unit,
+                                   self.inverse_pivots_squared, *self._no_dashpots, rhs)
         return rhs
 
     def row_table(self, stiffness_band):
-        """(rows, row_kind) of ``_newmark_solve`` for the (n, 11) band of K: each row's numbers, deduplicated
-        into a table and an index when they exceed ROW_TABLE_FROM_BYTES, else every row (row_kind None)."""
+        """(forward_rows, backward_rows, row_kind) of ``_newmark_solve`` for the (n, 11) band of K: each row's
+        numbers deduplicated into tables and an index when they exceed ROW_TABLE_FROM_BYTES, else K's band
+        (the loops then read the factor's own layout: row_kind None)."""
         n, unit, columns = self.size, self.unit, np.arange(self.size)
         backward = [unit[k, columns + HALF_BANDWIDTH - k] for k in range(HALF_BANDWIDTH)]    # V[j, j + 5 - k]
         numbers = np.column_stack([stiffness_band, unit[:HALF_BANDWIDTH, :n].T, self.inverse_pivots_squared,
                                    *backward])
         if numbers.nbytes < ROW_TABLE_FROM_BYTES:
-            return np.ascontiguousarray(numbers), None
-        return distinct_rows(numbers)
+            return np.ascontiguousarray(stiffness_band, dtype=np.float64), np.zeros((0, HALF_BANDWIDTH)), None
+        numbers, row_kind = distinct_rows(numbers)
+        forward = 2 * HALF_BANDWIDTH + 1 + HALF_BANDWIDTH + 1
+        return np.ascontiguousarray(numbers[:, :forward]), np.ascontiguousarray(numbers[:, forward:]), row_kind
 
 
 class CompiledCatenaryNewmark(CatenaryNewmark):
@@ -222,7 +240,9 @@ class CompiledCatenaryNewmark(CatenaryNewmark):
 
     def free_response(self, y, out):
         """u_free = K_eff^{-1} r(y) of the contiguous stacked state ``y`` into the n-vector ``out`` (one call)."""
-        self._kernels.newmark_solve(y, self._no_load, self._coefficients, *self._rows, *self._dashpots, out)
+        compiled = self.compiled_factor
+        self._kernels.newmark_solve(y, self._no_load, self._coefficients, *self._rows, compiled.unit,
+                                    compiled.inverse_pivots_squared, *self._dashpots, out)
         return out
 
     def update_rates(self, y, y_new):

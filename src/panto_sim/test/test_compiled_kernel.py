@@ -144,19 +144,19 @@ def test_distinct_rows_give_back_the_band_bit_for_bit():
     np.testing.assert_array_equal(table[row_of].view(np.uint64), band.view(np.uint64))
 
 
-def test_the_row_table_holds_the_band_of_k_and_the_factor(beijing_tianjin, dsa380):
+def test_the_row_table_holds_the_band_of_k_and_the_factor(beijing_tianjin, dsa380, monkeypatch):
     # the compiled loops read row j's numbers as rows[row_kind[j]]: K's band, the factor's column and row
+    monkeypatch.setattr(compiled, 'ROW_TABLE_FROM_BYTES', 0)         # the table even on this small mesh
     plant = Plant(beijing_tianjin, dsa380, PlantScenario(spans=4, kernel='numba'))
-    rows, row_kind = plant.catenary_newmark._rows
-    assert row_kind is None                 # 1152 rows: below compiled.ROW_TABLE_FROM_BYTES, read row by row
-    numbers = rows
+    forward_rows, backward_rows, row_kind = plant.catenary_newmark._rows
+    numbers = np.hstack([forward_rows, backward_rows])[row_kind]
     K = plant.catenary.K.toarray()
     n = len(K)
     padded = np.zeros((n, n + 10))
     padded[:, 5:n + 5] = K
     np.testing.assert_array_equal(numbers[:, :11], np.array([padded[j, j:j + 11] for j in range(n)]))
     factor = plant.catenary_newmark.factor              # banded.BandedCholesky: K_eff = V^T D^2 V
-    V = np.eye(n + 10)[5:n + 5, 5:n + 5].copy()
+    V = np.eye(n)
     for k in range(factor.bandwidth):                 # unit_factor[k, c] = V[c - bandwidth + k, c]
         offset = factor.bandwidth - k
         V[np.arange(n - offset), np.arange(offset, n)] = factor.unit_factor[k, offset:]
@@ -166,9 +166,7 @@ def test_the_row_table_holds_the_band_of_k_and_the_factor(beijing_tianjin, dsa38
     np.testing.assert_array_equal(numbers[:, 11:16], np.stack([padded_v[j - m, j] for m in range(5, 0, -1)], 1))
     np.testing.assert_array_equal(numbers[:, 16], factor.inverse_pivots_squared)
     np.testing.assert_array_equal(numbers[:, 17:22], np.stack([padded_v[j, j + m] for m in range(5, 0, -1)], 1))
-    table, row_kind = compiled.distinct_rows(numbers)
-    np.testing.assert_array_equal(table[row_kind], numbers)
-    assert len(table) < n // 4              # the spans repeat, and so does the factor away from the ends
+    assert len(forward_rows) < n // 4       # the spans repeat, and so does the factor away from the ends
 
 
 def test_the_row_table_gives_the_run_of_every_row_bit_for_bit(beijing_tianjin, dsa380, monkeypatch):
@@ -176,7 +174,7 @@ def test_the_row_table_gives_the_run_of_every_row_bit_for_bit(beijing_tianjin, d
     plants = [Plant(beijing_tianjin, dsa380, scenario)]
     monkeypatch.setattr(compiled, 'ROW_TABLE_FROM_BYTES', 0)         # every mesh then reads the table
     plants.append(Plant(beijing_tianjin, dsa380, scenario))
-    assert plants[0].catenary_newmark._rows[1] is None and plants[1].catenary_newmark._rows[1] is not None
+    assert plants[0].catenary_newmark._rows[2] is None and plants[1].catenary_newmark._rows[2] is not None
     (rows_forces, rows_state, slack), (table_forces, table_state, _) = (_run(plant, 400) for plant in plants)
     assert slack >= 1
     np.testing.assert_array_equal(table_forces, rows_forces)
