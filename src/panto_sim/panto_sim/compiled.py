@@ -14,6 +14,11 @@ banded.py); here it is two compiled loops, equal to the BLAS path to round-off:
   state 0 it is the plain banded solve K_eff^{-1} b (``CompiledBandedFactor``).
 * ``_update_rates``: the Newmark update of velocity and acceleration (Bathe 9.2.4), one pass.
 
+From ROW_TABLE_FROM_BYTES of rows on (~6000 DOFs: the 30-span window, not 12 spans) ``_newmark_solve``
+reads K's band and the factor from tables of their distinct rows and an index per row
+(``CompiledBandedFactor.row_table``): the same numbers bit for bit, 28 kB instead of 2 MB read a step,
+which leaves a core's L2 to the rest of the step (plant.py, 'What bounds a step').
+
 The loops assume a half-bandwidth of at most 5 (the catenary's: 4 DOFs a node, beam elements).
 They are compiled by numba with its on-disk cache (cache=True: the first run compiles them in
 0.9-1.2 s and writes the cache next to this file, in __pycache__; a later process imports numba,

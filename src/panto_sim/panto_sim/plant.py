@@ -69,22 +69,43 @@ last 10 spans, where the full mesh carries the front anchor's reflection and the
 reach the anchor yet (200 spans: within 0.85 % on spans 20-100, 1.5 % near the end).
 
 The plant holds parameters and caches only; ``initial_state()`` returns the static state and
-``step(state, u)`` a new state and the outputs. What bounds a step (12 spans, 4608 DOFs,
-bench/plant.py on this 2-core machine, CPU per step at 280-360 km/h). With PlantScenario.kernel
-'blas' (the default) 0.118-0.139 ms: about 80 us are BLAS passes over the whole mesh. The banded
-solve is 48 us (two unit-diagonal dtbsv sweeps without divisions, banded.py): a sweep is
-latency-bound, each row waits for the one before, and OpenBLAS calls its 5-term dot/axpy kernel
-once per row (~5 ns). The right-hand side is 17 us (the predictor, a dgemm on the state, and the
-product with K alone, newmark.py), the velocity/acceleration update 9.5 us (dgemm + dger), plus
-three vector passes. With kernel 'numba' (compiled.py) 0.069-0.081 ms: the same passes are two
-compiled loops, the free response (predictor, product with K, both sweeps with the last five rows
-in registers, so a row waits for one multiply-add) 20-24 us and the rate update 3-5 us. The rest,
-45-55 us with either kernel, is small work: the active set costs 3 us without slack droppers and
-11-15 us with 1-3 of them (most steps at 280-360 km/h), the dropper tensions 2 us, the contact
-element's cached columns ~5 us per step amortised, and ~25 numpy and BLAS calls on small arrays
-0.3-1 us each. numba costs 0.35-0.5 s per process (its import 0.15-0.22 s, loading the cached
-kernels 0.2-0.3 s; the first run ever compiles them, 0.9-1.2 s) and ~105 MB of RSS: it pays from
-~8000 steps on, or where a step's latency counts (paced runs), so 'blas' stays the default.
+``step(state, u)`` a new state and the outputs. What bounds a step (bench/plant.py on this 2-core
+machine, CPU per step at 280-360 km/h; its speed varies up to 2x from minute to minute, so the best of
+several runs). 12 spans, 4608 DOFs: with PlantScenario.kernel 'blas' (the default) 0.118-0.139 ms:
+about 80 us are BLAS passes over the whole mesh. The banded solve is 48 us (two unit-diagonal dtbsv
+sweeps without divisions, banded.py): a sweep is latency-bound, each row waits for the one before,
+and OpenBLAS calls its 5-term dot/axpy kernel once per row (~5 ns). The right-hand side is 17 us
+(the predictor, a dgemm on the state, and the product with K alone, newmark.py), the
+velocity/acceleration update 9.5 us (dgemm + dger), plus three vector passes. With kernel 'numba'
+(compiled.py) 0.069-0.089 ms: the same passes are two compiled loops, the free response (predictor,
+product with K, both sweeps with the last five rows in registers, so a row waits for one
+multiply-add) 20-30 us and the rate update 3-6 us. The rest, 40-55 us with either kernel, is small
+work: the active set costs 3 us without slack droppers and 11-15 us with 1-3 of them (most steps at
+280-360 km/h), the dropper tensions 2 us, the contact element's cached columns ~12 us per step
+amortised (a batch of 8 elements, ~0.6 ms, every 45 steps at 320 km/h), and ~25 numpy and BLAS calls
+on small arrays 0.3-1 us each. numba costs 0.35-0.5 s per process (its import 0.15-0.22 s, loading
+the cached kernels 0.2-0.3 s; the first run ever compiles them, 0.9-1.2 s) and ~105 MB of RSS: it
+pays from ~8000 steps on, or where a step's latency counts (paced runs), so 'blas' stays the default.
+
+The 30-span window (11522 DOFs, 320 km/h, the best of 2 x 3 runs, start / middle section of a
+100-span line): with 'numba' 0.135 / 0.128 ms (0.197 / 0.169 before the two changes below), with
+'blas' 0.29 / 0.28 ms (0.32 / 0.31).
+Nothing of the small work grows with the mesh: 150 droppers instead of 60 cost 0.2 us more in the
+tensions and the slack test (every dropper must be tested, one compiled pass each: fmin, CSR
+product, dgemv), the 101 support uplifts 0.4 us, the window's first span 0.35 us. Yet the small work
+took ~75 us instead of ~45, because the compiled loops streamed 2.2 MB a step (K's band 1 MB, the
+factor 0.6 MB, the old and the new state 0.55 MB), more than a core's 2 MB of L2, and the Python
+work's own memory (the interpreter's, the caches' small arrays) came back from L3 every step: on 12
+spans, streaming 1.5 / 3 MB more a step raises the small work by 23 / 33 us. Now the loops read
+row j's numbers (K's band, the factor's column and row, D^-2) from a table of the distinct rows and an
+index (compiled.CompiledBandedFactor.row_table, from ROW_TABLE_FROM_BYTES = 1 MB of rows on; below,
+the index would cost more than it saves: ~6 us on 12 spans): the spans repeat and so, to the last
+bit, does the factor away from the ends, 165 kinds of row on 30 spans, 28 kB; the same numbers bit
+for bit. The small work is back to 44 us (in-process A/B: the step 37 us faster). And the window's
+middle section keeps the contact elements of the span it rides (contact.ContactSolver.keep_elements),
+built on its first pass only, the same batches bit for bit (~12 us a step). What is left above the 12-span step is the mesh passes themselves:
+the free response ~6.5 ns a row (throughput-bound, ~30 loads a row; 70-77 us), the rate update
+9-12 us, and the state's 0.55 MB still streamed.
 """
 import math
 import operator
