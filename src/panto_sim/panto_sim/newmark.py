@@ -57,7 +57,7 @@ class CatenaryNewmark:
         # and the solve returns the small correction to the predictor, so its round-off is relative
         # to that correction. Exact coefficients: P's u-coefficient (a0 + alpha a1)/mu is 1, Z's
         # beta a1 - kappa is -1 and Z_b's a1 - a1 is 0. Against the single operator: contact force
-        # equal to 1e-12 of its peak over a 12-span run (bench/plant.py's docstring).
+        # equal to 1e-12 of its peak over a 12-span run (measured when this form replaced that operator).
         kappa, mu = 1.0 + c.a1 * rayleigh_beta, c.a0 + c.a1 * rayleigh_alpha
         predictor_v, predictor_a = (c.a2 + rayleigh_alpha * c.a4) / mu, (c.a3 + rayleigh_alpha * c.a5) / mu
         columns = [[1.0, predictor_v, predictor_a],                                            # P
