@@ -114,6 +114,12 @@ class LoopLatency:
                 'histogram': {'edges_ms': [e if math.isfinite(e) else None for e in HISTOGRAM_EDGES_MS],
                               'counts': list(self.bin_counts)}}
 
+    @staticmethod
+    def warm_up():
+        """numpy's first ``percentile`` call costs 12-27 ms (its lazy imports): make it here, before a paced
+        run, not in the run's first 1 Hz status (a stall of 10-14 late steps about 1 s in, measured)."""
+        np.percentile(np.zeros(2), (50, 99))
+
     def diagnostic_counts(self):
         """Integer values for ``/diagnostics``: samples, p50/p99/max in microseconds, one count per bin."""
         summary = self.summary()

@@ -203,7 +203,7 @@ class PlantNode(Node):
         self._init_loop_latency(last, m)
         if p.mode == 'paced':       # real time: the first-time work before step 0, not on the loop's path
             plant.prebuild_contact(last)
-            self.latency.summary()  # numpy's percentile costs ~12 ms on its first call, 0.5 ms after
+            self.latency.warm_up()
         period = 0.01 if p.mode == 'lockstep' else max(0.001, min(0.01, p.dt * m / p.real_time_factor))
         self._timer = self.create_timer(period, self.scheduler.tick, clock=steady_clock())
         self.get_logger().info(
