@@ -9,17 +9,19 @@ largest |error| of sigma(F) over every 2-span window of the run away from the en
 its largest values lie in the last ~10 spans, where the full mesh carries the front anchor's
 reflection and the window has not reached the anchor yet (plant.py's docstring, "Its limit").
 
-    .venv/bin/python bench/window.py [--spans 100] [--speeds 280 320 360] [--window-spans 30 10] [--json]
+    .venv/bin/python bench/window.py [--spans 100] [--speeds 280 320 360] [--window-spans 30 10] [--line L] [--pantograph P] [--json]
 
 Beijing-Tianjin with the DSA380, 0.5 m elements, dt 1 ms. The full mesh of 100 spans takes 1-3 min
 per speed on a 2-core machine, the default window about a quarter of that.
 """
 import argparse
 import json
+import sys
 import time
 
 import numpy as np
 
+from panto_msgs_py.errors import PantoInputError
 from panto_msgs_py.pantograph import load_pantograph
 from panto_sim.metrics import STATISTIC_KEYS, run_figures, span_windows, window_stds
 from panto_sim.offline import simulate
@@ -55,9 +57,11 @@ def main():
     parser.add_argument('--speeds', type=float, nargs='+', default=[280.0, 320.0, 360.0])
     parser.add_argument('--window-spans', type=int, nargs='+', default=[PlantScenario.window_spans],
                         help='window sizes to check (default: the default window)')
+    parser.add_argument('--line', default='beijing_tianjin', help='a line name or YAML file (validate your own line)')
+    parser.add_argument('--pantograph', default='dsa380', help='a pantograph name or YAML file')
     parser.add_argument('--json', action='store_true')
     args = parser.parse_args()
-    line, pantograph = load_line('beijing_tianjin'), load_pantograph('dsa380')
+    line, pantograph = load_line(args.line), load_pantograph(args.pantograph)
     rows = []
     for spans in args.spans:
         for speed in args.speeds:
@@ -103,4 +107,7 @@ def print_row(row, first):
 
 
 if __name__ == '__main__':
-    main()
+    try:
+        main()
+    except PantoInputError as error:       # a bad flag or line file: one line, as every panto command
+        sys.exit(f'bench/window.py: error: {error}')

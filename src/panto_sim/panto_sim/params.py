@@ -166,7 +166,9 @@ def mesh_warning(scenario):
 
     Validated: a window of at least the default spans (a longer one errs less: 23, 26, 30 spans give
     1.2, 0.64, 0.41 % as the largest sigma error of a 2-span section on 100 spans at 320 km/h) on a line
-    of at most WINDOW_MESH_VALID_SPANS spans; a window covering the line is the full mesh.
+    of at most WINDOW_MESH_VALID_SPANS spans; a window covering the line is the full mesh. Measured on
+    Beijing-Tianjin with the DSA380: on another line or pantograph, check it with
+    ``bench/window.py --line L --pantograph P``.
     """
     if scenario.mesh != 'window' or scenario.window_spans >= scenario.spans:
         return None
