@@ -178,7 +178,7 @@ class ContactSolver:
         no ~1 ms batch build on the loop's path every ELEMENT_BATCH elements). The batches are the
         ones the forward-moving pantograph would build, in the same order, so the data are the same
         bit for bit."""
-        self._element_cache_size = max(self._element_cache_size, last - first + 1 + 2 * ELEMENT_BATCH)
+        self.keep_elements(last - first + 1)
         for element in range(first, last + 1):
             self.element(element)
 

@@ -183,7 +183,6 @@ class MeshSection:
                                                                    plant.newmark, catenary.boundary_damping)
         self.dropper_tension0 = catenary.static.dropper_tension_N
         self.contact = ContactSolver(catenary, self.catenary_newmark.factor, plant.kc, plant.kd)
-        self.dropper_dofs = np.concatenate([catenary.dropper_mw, catenary.dropper_cw])   # one gather for both ends
         self.support_gather = np.maximum(catenary.support_cw, 0)
         self.support_pinned = np.flatnonzero(catenary.support_cw < 0)
         self.nodes_per_span = catenary.mesh.element_count // plant.mesh_spans
